@@ -1,0 +1,282 @@
+"""The training configuration: one dataclass whose fields are the options of ``chac train``.
+
+Values are resolved in this order, later ones winning: the defaults below (the paper's settings,
+../DESIGN section 1), the preset of the chosen environment, a TOML config file, the command line.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import math
+import textwrap
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A bad option value or config file; the CLI prints it as one line and exits with status 2."""
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run."""
+
+    env: str = "chac/PointFourRooms-v0"
+    """Environment id (a registered Gymnasium id, e.g. chac/PointFourRooms-v0)."""
+    eta: float = 0.5
+    """Weight of the extrinsic reward in [0, 1]; curiosity gets 1 - eta. eta = 1 is plain HAC."""
+    levels: int = 2
+    """Number of levels of the hierarchy (1 to 4)."""
+    time_scales: tuple[int, ...] = (27, 27)
+    """Attempts per goal of each level, lowest level first; one per level."""
+    seed: int = 0
+    """Seed of everything random: torch, numpy and the environment."""
+    epochs: int = 50
+    """Most epochs to run (an epoch = train episodes, then greedy test episodes)."""
+    train_episodes: int = 100
+    """Training episodes per epoch."""
+    test_episodes: int = 25
+    """Greedy test episodes per epoch; test success is the fraction that reached the end goal."""
+    updates: int = 40
+    """Gradient updates per level after every training episode."""
+    batch_size: int = 1024
+    """Transitions per gradient update."""
+    pretrain_episodes: int = 30
+    """Training episodes (counted from the start of training) before any update."""
+    min_buffer: int = 250
+    """A level updates only once its replay holds more than this many transitions."""
+    gamma: float = 0.98
+    """Discount factor."""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actors."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critics."""
+    forward_model_lr: float = 1e-3
+    """Adam learning rate of the forward models."""
+    hidden: tuple[int, ...] = (64, 64, 64)
+    """Hidden layer widths of every actor and critic."""
+    forward_model_hidden: tuple[int, ...] = (256, 256, 256)
+    """Hidden layer widths of every forward model."""
+    random_action_prob: float = 0.3
+    """Probability of a uniform random action while exploring."""
+    action_noise: float = 0.2
+    """Std of level 0's Gaussian action noise, as a fraction of each action's half-range."""
+    subgoal_noise: float = 0.2
+    """Std of the Gaussian subgoal noise of levels above 0, as a fraction of the half-range."""
+    subgoal_test_prob: float = 0.3
+    """Probability that a proposed subgoal is tested (the levels below act greedily)."""
+    her_goals: int = 2
+    """Hindsight goals per sequence of attempts (random ones plus always the last)."""
+    buffer_episodes: int = 500
+    """Replay capacity in episodes' worth of transitions of each level."""
+    buffer_cap: int = 10_000_000
+    """Largest replay capacity of any level, in transitions."""
+    early_stop_success: float = 0.99
+    """Stop once the mean test success of the last early_stop_epochs epochs reaches this (>1: never)."""
+    early_stop_epochs: int = 4
+    """Window of epochs for the early stop."""
+    device: str = "cpu"
+    """Torch device: cpu, cuda, cuda:N, or auto (cuda where available)."""
+    threads: int = 1
+    """Torch CPU threads (1 is fastest while the simulator shares the cores)."""
+    runs_dir: str = "runs"
+    """Folder under which each run gets its own directory."""
+    run_dir: str = ""
+    """This run's directory; empty: runs_dir/{env}__{exp_name}__{seed}__{time}."""
+    exp_name: str = ""
+    """Experiment name in the run directory's name; empty: chac-eta{eta}, or hac when eta = 1."""
+    quiet: bool = False
+    """Print no per-epoch lines."""
+
+    # --- derived values --------------------------------------------------------------------
+    def experiment(self) -> str:
+        if self.exp_name:
+            return self.exp_name
+        return "hac" if self.eta == 1.0 else f"chac-eta{self.eta:g}"
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` with one line naming the first bad value."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"--{_flag(f.name)} must be a finite number, got {value}")
+        if not 0.0 <= self.eta <= 1.0:
+            raise ConfigError(f"--eta must lie in [0, 1], got {self.eta:g}")
+        if not 1 <= self.levels <= 4:
+            raise ConfigError(f"--levels must be 1 to 4, got {self.levels}")
+        if len(self.time_scales) != self.levels:
+            raise ConfigError(
+                f"--time-scales needs one value per level: {self.levels} levels but "
+                f"{len(self.time_scales)} time scales ({','.join(map(str, self.time_scales))})"
+            )
+        for name in (
+            "epochs",
+            "train_episodes",
+            "updates",
+            "batch_size",
+            "her_goals",
+            "buffer_episodes",
+            "buffer_cap",
+            "early_stop_epochs",
+            "threads",
+        ):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
+        for name in ("test_episodes", "pretrain_episodes", "min_buffer"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"--{_flag(name)} must not be negative, got {getattr(self, name)}")
+        for name in ("time_scales", "hidden", "forward_model_hidden"):
+            values = getattr(self, name)
+            if not values or any(v <= 0 for v in values):
+                raise ConfigError(f"--{_flag(name)} must be positive integers, got {values}")
+        if any(h < 2 for h in self.time_scales):
+            raise ConfigError(f"--time-scales must each be at least 2, got {self.time_scales}")
+        for name in ("random_action_prob", "subgoal_test_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"--{_flag(name)} must lie in [0, 1], got {getattr(self, name)}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"--gamma must lie in (0, 1], got {self.gamma}")
+        for name in ("actor_lr", "critic_lr", "forward_model_lr"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
+        for name in ("action_noise", "subgoal_noise"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"--{_flag(name)} must not be negative, got {getattr(self, name)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _flag(name: str) -> str:
+    return name.replace("_", "-")
+
+
+def field_docs() -> dict[str, str]:
+    """The docstring under each field of :class:`TrainConfig` (the text of its --help)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(TrainConfig)))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, following in zip(body, body[1:], strict=False):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(following, ast.Expr)
+            and isinstance(following.value, ast.Constant)
+            and isinstance(following.value.value, str)
+        ):
+            docs[node.target.id] = following.value.value.strip()
+    return docs
+
+
+FIELD_TYPES: dict[str, type] = {}
+"""Each field's scalar type (int, float, str, bool) or tuple for the integer lists."""
+for _f in fields(TrainConfig):
+    _default = _f.default
+    FIELD_TYPES[_f.name] = tuple if isinstance(_default, tuple) else type(_default)
+
+
+def coerce(name: str, value: Any, source: str) -> Any:
+    """A value from a config file or the command line, checked against the field's type."""
+    kind = FIELD_TYPES[name]
+    where = f"{source}: {name}" if source != "command line" else f"--{_flag(name)}"
+    try:
+        if kind is tuple:
+            if isinstance(value, str):
+                items = [v.strip() for v in value.split(",") if v.strip()]
+            elif isinstance(value, list | tuple):
+                items = list(value)
+            elif isinstance(value, int) and not isinstance(value, bool):
+                items = [value]
+            else:
+                raise TypeError
+            out = []
+            for item in items:
+                if isinstance(item, bool | float):
+                    raise TypeError
+                out.append(int(item))
+            return tuple(out)
+        if kind is bool:
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
+                return value.lower() in ("true", "1")
+            raise TypeError
+        if kind is int:
+            if isinstance(value, bool | float):
+                raise TypeError
+            return int(value)
+        if kind is float:
+            if isinstance(value, bool):
+                raise TypeError
+            return float(value)
+        if not isinstance(value, str):
+            raise TypeError
+        return value
+    except (TypeError, ValueError):
+        expected = {
+            tuple: "a comma-separated list of integers",
+            int: "an integer",
+            float: "a number",
+            bool: "true or false",
+            str: "a string",
+        }[kind]
+        raise ConfigError(f"{where} must be {expected}, got {value!r}") from None
+
+
+def load_config_file(path: str | Path) -> dict[str, Any]:
+    """The options of a TOML file (keys as field names, - or _), type-checked."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {p}: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"config file {p} is not UTF-8 text") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
+    # A saved run config nests the options under [train]; a hand-written one may be flat.
+    if isinstance(raw.get("train"), dict):
+        raw = raw["train"]
+    out: dict[str, Any] = {}
+    for key, value in raw.items():
+        name = key.replace("-", "_")
+        if name not in FIELD_TYPES:
+            raise ConfigError(f"config file {p}: unknown option {key!r}")
+        out[name] = coerce(name, value, str(p))
+    return out
+
+
+def resolve(file_values: dict[str, Any], cli_values: dict[str, Any]) -> tuple[TrainConfig, dict[str, str]]:
+    """The effective config and, per field, where its value came from (default, preset, file, cli)."""
+    from chac.envs import preset_for  # late import: the registry imports the env modules
+
+    env = cli_values.get("env") or file_values.get("env") or TrainConfig.env
+    preset = preset_for(env)
+    merged: dict[str, Any] = {}
+    origin: dict[str, str] = {f.name: "default" for f in fields(TrainConfig)}
+    for source, values in (("preset", preset), ("file", file_values), ("cli", cli_values)):
+        for name, value in values.items():
+            merged[name] = value
+            origin[name] = source
+    # A change of level count alone drops a preset's time scales; say so rather than mismatch.
+    if "levels" in merged and origin.get("time_scales") in ("preset", "default"):
+        ts = merged.get("time_scales", TrainConfig.time_scales)
+        if len(ts) != merged["levels"] and origin["levels"] in ("file", "cli"):
+            raise ConfigError(
+                f"--levels {merged['levels']} needs --time-scales with {merged['levels']} values "
+                f"(the {'preset' if origin['time_scales'] == 'preset' else 'default'} has "
+                f"{','.join(map(str, ts))})"
+            )
+    config = dataclasses.replace(TrainConfig(), **merged)
+    config.validate()
+    return config, origin

@@ -1,0 +1,129 @@
+"""The one interface through which an environment tells the hierarchy what HAC needs.
+
+Every environment of chac is a Gymnasium goal environment (observation dict with ``observation``,
+``achieved_goal`` and ``desired_goal``; a vectorised ``compute_reward``) that also describes:
+
+- the projection of a state onto the end-goal space and onto the subgoal space,
+- the subgoal bounds (offset + half-range per dimension), which are the action space of every level > 0,
+- the per-dimension thresholds under which an end goal or a subgoal counts as reached.
+
+The agent reads all of this from a :class:`HACSpec`, so it has no environment-specific code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+def goal_reached(achieved: np.ndarray, desired: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+    """True where every dimension is within its threshold: |desired_j - achieved_j| <= threshold_j.
+
+    Works on single goals and on batches (the last axis holds the goal dimensions).
+    """
+    return np.all(np.abs(np.asarray(desired) - np.asarray(achieved)) <= threshold, axis=-1)
+
+
+def sparse_reward(achieved: np.ndarray, desired: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+    """The extrinsic reward of HAC: 0 where the goal is reached, -1 elsewhere (vectorised)."""
+    return goal_reached(achieved, desired, threshold).astype(np.float32) - 1.0
+
+
+@dataclass(frozen=True)
+class HACSpec:
+    """What the hierarchy needs to know about a goal environment."""
+
+    state_dim: int
+    """Length of the flat state vector (the ``observation`` entry of the observation dict)."""
+    action_low: np.ndarray
+    """Lower bound of each primitive action dimension (level 0's action space)."""
+    action_high: np.ndarray
+    """Upper bound of each primitive action dimension."""
+    subgoal_offset: np.ndarray
+    """Centre of the subgoal space per dimension (the action space of every level above 0)."""
+    subgoal_half_range: np.ndarray
+    """Half-width of the subgoal space per dimension."""
+    goal_threshold: np.ndarray
+    """Per-dimension distance under which the end goal counts as reached."""
+    subgoal_threshold: np.ndarray
+    """Per-dimension distance under which a subgoal counts as reached."""
+    project_to_goal: Callable[[np.ndarray], np.ndarray]
+    """Maps a state to the end-goal space (what the top level's goal is compared with)."""
+    project_to_subgoal: Callable[[np.ndarray], np.ndarray]
+    """Maps a state to the subgoal space (what a lower level's goal is compared with)."""
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.action_low.shape[0])
+
+    @property
+    def goal_dim(self) -> int:
+        return int(self.goal_threshold.shape[0])
+
+    @property
+    def subgoal_dim(self) -> int:
+        return int(self.subgoal_offset.shape[0])
+
+    def __post_init__(self) -> None:
+        if self.subgoal_threshold.shape != self.subgoal_offset.shape:
+            raise ValueError("subgoal thresholds and subgoal bounds must have the same length")
+        if self.subgoal_half_range.shape != self.subgoal_offset.shape:
+            raise ValueError("subgoal offset and half-range must have the same length")
+        if np.any(self.subgoal_half_range <= 0):
+            raise ValueError("every subgoal half-range must be positive")
+        if np.any(self.action_high <= self.action_low):
+            raise ValueError("every action upper bound must exceed its lower bound")
+
+
+class HACGoalEnv(gym.Env):
+    """Base of chac's environments: a Gymnasium goal env that also describes itself for HAC.
+
+    Subclasses set ``observation_space``, ``action_space``, the four arrays below, and implement
+    :meth:`project_to_goal`, :meth:`project_to_subgoal`, ``reset`` and ``step``.
+    """
+
+    goal_threshold: np.ndarray
+    subgoal_threshold: np.ndarray
+    subgoal_offset: np.ndarray
+    subgoal_half_range: np.ndarray
+
+    def project_to_goal(self, state: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
+    ) -> np.ndarray:
+        """0 where every dimension is within the end-goal threshold, -1 elsewhere; vectorised."""
+        return sparse_reward(achieved_goal, desired_goal, self.goal_threshold)
+
+    def hac_spec(self) -> HACSpec:
+        """Everything the hierarchy needs, in one object."""
+        return HACSpec(
+            state_dim=int(self.observation_space["observation"].shape[0]),
+            action_low=np.asarray(self.action_space.low, dtype=np.float64),
+            action_high=np.asarray(self.action_space.high, dtype=np.float64),
+            subgoal_offset=np.asarray(self.subgoal_offset, dtype=np.float64),
+            subgoal_half_range=np.asarray(self.subgoal_half_range, dtype=np.float64),
+            goal_threshold=np.asarray(self.goal_threshold, dtype=np.float64),
+            subgoal_threshold=np.asarray(self.subgoal_threshold, dtype=np.float64),
+            project_to_goal=self.project_to_goal,
+            project_to_subgoal=self.project_to_subgoal,
+        )
+
+
+def hac_spec_of(env: gym.Env) -> HACSpec:
+    """The :class:`HACSpec` of an environment, looking through Gymnasium wrappers."""
+    base = env.unwrapped
+    if not isinstance(base, HACGoalEnv):
+        raise TypeError(
+            f"{type(base).__name__} does not describe its subgoal space and thresholds "
+            "(it is not a chac.envs.HACGoalEnv)"
+        )
+    return base.hac_spec()

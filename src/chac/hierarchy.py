@@ -1,0 +1,189 @@
+"""The nested hierarchy loop of HAC: each level proposes goals to the one below and learns in hindsight.
+
+Level k-1 (the top) is given the environment's desired goal; every level i > 0 acts by proposing a
+subgoal, then hands control to level i-1 until that level reached the subgoal, used up its H_{i-1}
+attempts, or some higher level's goal was reached. Level 0 acts in the environment.
+
+While training, after every attempt a level stores a hindsight action transition, and, if it had
+its subgoal tested and the level below missed it, a penalty transition; when its sequence of
+attempts ends it stores the hindsight goal transitions of that sequence (see
+:mod:`chac.transitions`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from chac.envs.base import HACSpec, goal_reached
+from chac.level import Level
+from chac.transitions import (
+    Attempt,
+    hindsight_action,
+    hindsight_action_transition,
+    hindsight_goal_transitions,
+    subgoal_test_penalty,
+)
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode did."""
+
+    success: bool
+    """Whether the end goal was reached."""
+    steps: int
+    """Primitive actions taken."""
+    goals_given: list[int] = field(default_factory=list)
+    """Per level: how many goals (sequences of attempts) it was given."""
+    goals_reached: list[int] = field(default_factory=list)
+    """Per level: how many of them it reached."""
+
+
+@dataclass
+class _Outcome:
+    state: np.ndarray
+    reached: np.ndarray
+    """Per level: whether that level's current goal is reached in ``state``."""
+    maxed_out: bool
+    """The level used all its attempts without reaching its goal."""
+
+
+class Hierarchy:
+    """k levels over one goal environment; runs episodes and, when training, fills the replays."""
+
+    def __init__(
+        self,
+        spec: HACSpec,
+        levels: list[Level],
+        time_scales: list[int],
+        subgoal_test_prob: float = 0.3,
+        her_goals: int = 2,
+        rng: np.random.Generator | None = None,
+    ):
+        if len(levels) != len(time_scales):
+            raise ValueError("one time scale per level is needed")
+        self.spec = spec
+        self.levels = levels
+        self.time_scales = list(time_scales)
+        self.subgoal_test_prob = subgoal_test_prob
+        self.her_goals = her_goals
+        self.rng = rng if rng is not None else np.random.default_rng()
+        self.max_steps = math.prod(self.time_scales)
+        """An episode lasts at most prod(H_i) primitive actions."""
+        # Per-episode state of the loop.
+        self.goals: list[np.ndarray] = []
+        self.training = False
+        self.steps = 0
+        self.episode_over = False
+        self._env: gym.Env | None = None
+        self._given: list[int] = []
+        self._reached: list[int] = []
+
+    @property
+    def k(self) -> int:
+        return len(self.levels)
+
+    def _project(self, level: int, state: np.ndarray) -> np.ndarray:
+        """A state in level ``level``'s goal space: the end-goal space at the top, subgoal space below."""
+        if level == self.k - 1:
+            return self.spec.project_to_goal(state)
+        return self.spec.project_to_subgoal(state)
+
+    def _threshold(self, level: int) -> np.ndarray:
+        return self.spec.goal_threshold if level == self.k - 1 else self.spec.subgoal_threshold
+
+    def goals_reached(self, state: np.ndarray) -> np.ndarray:
+        """Per level, whether its current goal is reached in ``state``."""
+        return np.array(
+            [
+                bool(goal_reached(self._project(i, state), self.goals[i], self._threshold(i)))
+                for i in range(self.k)
+            ]
+        )
+
+    def run_episode(self, env: gym.Env, obs: dict[str, Any], train: bool) -> EpisodeResult:
+        """One episode from ``obs`` (just returned by ``env.reset``); greedy unless ``train``."""
+        self._env = env
+        self.training = train
+        self.steps = 0
+        self.episode_over = False
+        self._given = [0] * self.k
+        self._reached = [0] * self.k
+        self.goals = [np.zeros(0)] * self.k
+        self.goals[-1] = np.asarray(obs["desired_goal"], dtype=np.float64)
+        outcome = self._run_level(self.k - 1, np.asarray(obs["observation"]), under_test=False)
+        return EpisodeResult(
+            success=bool(outcome.reached[-1]),
+            steps=self.steps,
+            goals_given=list(self._given),
+            goals_reached=list(self._reached),
+        )
+
+    def _env_step(self, action: np.ndarray) -> np.ndarray:
+        assert self._env is not None
+        obs, _, terminated, truncated, _ = self._env.step(action.astype(np.float32))
+        self.steps += 1
+        self.episode_over = bool(terminated or truncated)
+        return np.asarray(obs["observation"])
+
+    def _run_level(self, i: int, state: np.ndarray, under_test: bool) -> _Outcome:
+        """Level i pursues ``self.goals[i]`` from ``state`` for up to H_i attempts.
+
+        ``under_test``: a level above is testing its subgoal, so this level and all below act
+        greedily (no noise, no random actions).
+        """
+        level = self.levels[i]
+        goal = self.goals[i]
+        horizon = self.time_scales[i]
+        explore = self.training and not under_test
+        attempts: list[Attempt] = []
+        self._given[i] += 1
+        n_attempts = 0
+        while True:
+            action = level.act(state, goal, explore)
+            test_below = False
+            below_maxed_out = False
+            if i > 0:
+                test_below = under_test or (self.training and self.rng.random() < self.subgoal_test_prob)
+                self.goals[i - 1] = action
+                below = self._run_level(i - 1, state, test_below)
+                next_state, reached, below_maxed_out = below.state, below.reached, below.maxed_out
+            else:
+                next_state = self._env_step(action)
+                reached = self.goals_reached(next_state)
+            n_attempts += 1
+
+            if self.training:
+                if i == 0:
+                    stored_action = action
+                else:
+                    stored_action = hindsight_action(
+                        action, bool(reached[i - 1]), self.spec.project_to_subgoal(next_state)
+                    )
+                level.store(
+                    hindsight_action_transition(state, stored_action, next_state, goal, bool(reached[i]))
+                )
+                attempts.append(Attempt(state, stored_action, next_state, self._project(i, next_state)))
+                if test_below and below_maxed_out:
+                    level.store(subgoal_test_penalty(state, action, next_state, goal, horizon))
+
+            state = next_state
+            # Return as soon as this level's goal or any higher level's goal is reached.
+            if (
+                reached[i:].any()
+                or n_attempts >= horizon
+                or self.steps >= self.max_steps
+                or self.episode_over
+            ):
+                break
+
+        if self.training:
+            for t in hindsight_goal_transitions(attempts, self._threshold(i), self.rng, self.her_goals):
+                level.store(t)
+        self._reached[i] += int(reached[i])
+        return _Outcome(state, reached, maxed_out=n_attempts >= horizon and not reached[i])

@@ -1,0 +1,160 @@
+"""One level of the hierarchy: its actor, critic, forward model, replay buffer and updates."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from chac import losses
+from chac.curiosity import CuriosityNormaliser, mix_rewards
+from chac.networks import Actor, Critic, ForwardModel
+from chac.replay_buffer import ReplayBuffer
+from chac.transitions import Transition
+
+
+@dataclass
+class LevelSettings:
+    """The hyper-parameters one level needs (the trainer fills them from the config)."""
+
+    horizon: int
+    """H_i: the most attempts this level makes per goal it is given."""
+    buffer_capacity: int
+    eta: float
+    """Weight of the extrinsic reward; 1 - eta weighs curiosity. 1 is plain HAC."""
+    gamma: float = 0.98
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    forward_model_lr: float = 1e-3
+    hidden: Sequence[int] = (64, 64, 64)
+    forward_model_hidden: Sequence[int] = (256, 256, 256)
+    random_action_prob: float = 0.3
+    noise: float = 0.2
+    """Std of the Gaussian exploration noise as a fraction of each dimension's half-range."""
+
+
+class Level:
+    """A goal-conditioned DDPG learner whose actions are primitive actions (level 0) or subgoals."""
+
+    def __init__(
+        self,
+        index: int,
+        state_dim: int,
+        goal_dim: int,
+        action_offset: np.ndarray,
+        action_half_range: np.ndarray,
+        settings: LevelSettings,
+        device: torch.device,
+        rng: np.random.Generator,
+    ):
+        self.index = index
+        self.settings = settings
+        self.device = device
+        self.rng = rng
+        self.action_offset = np.asarray(action_offset, dtype=np.float64)
+        self.action_half_range = np.asarray(action_half_range, dtype=np.float64)
+        self.action_low = self.action_offset - self.action_half_range
+        self.action_high = self.action_offset + self.action_half_range
+        action_dim = self.action_offset.shape[0]
+
+        offset_t = torch.as_tensor(self.action_offset, dtype=torch.float32)
+        half_t = torch.as_tensor(self.action_half_range, dtype=torch.float32)
+        self.actor = Actor(state_dim, goal_dim, offset_t, half_t, settings.hidden).to(device)
+        self.critic = Critic(state_dim, goal_dim, action_dim, settings.horizon, settings.hidden)
+        self.critic.to(device)
+        self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=settings.actor_lr)
+        self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=settings.critic_lr)
+        # With eta = 1 curiosity has no weight, so plain HAC builds no forward model at all.
+        self.curious = settings.eta < 1.0
+        self.forward_model: ForwardModel | None = None
+        if self.curious:
+            self.forward_model = ForwardModel(state_dim, action_dim, settings.forward_model_hidden)
+            self.forward_model.to(device)
+            self.forward_model_optim = torch.optim.Adam(
+                self.forward_model.parameters(), lr=settings.forward_model_lr
+            )
+        self.normaliser = CuriosityNormaliser()
+        self.buffer = ReplayBuffer(settings.buffer_capacity, state_dim, action_dim, goal_dim)
+
+    # --- acting ------------------------------------------------------------------------------
+    def act(self, state: np.ndarray, goal: np.ndarray, explore: bool) -> np.ndarray:
+        """Greedy action, or (when exploring) a random one or a noisy one, within the bounds."""
+        if explore and self.rng.random() < self.settings.random_action_prob:
+            return self.rng.uniform(self.action_low, self.action_high)
+        with torch.inference_mode():
+            s = torch.as_tensor(state, dtype=torch.float32, device=self.device)
+            g = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
+            action = self.actor(s, g).cpu().numpy().astype(np.float64)
+        if explore:
+            action = action + self.rng.normal(0.0, self.settings.noise * self.action_half_range)
+            action = np.clip(action, self.action_low, self.action_high)
+        return action
+
+    def store(self, transition: Transition) -> None:
+        t = transition
+        self.buffer.add(t.state, t.action, t.reward, t.next_state, t.goal, t.done)
+
+    # --- learning ----------------------------------------------------------------------------
+    def update(self, n_updates: int, batch_size: int) -> dict[str, float]:
+        """``n_updates`` gradient steps (critic, actor, forward model) on uniform batches.
+
+        Curiosity is computed for each sampled batch from the forward model as it is before that
+        batch's update, folded into the min/max history, normalised and mixed with eta.
+        """
+        s = self.settings
+        sums = torch.zeros(5, device=self.device)
+        curiosity_min, curiosity_max = float("inf"), float("-inf")
+        for _ in range(n_updates):
+            b = self.buffer.sample(batch_size, self.rng)
+            state, action, reward, next_state, goal, done = (
+                torch.from_numpy(x).to(self.device)
+                for x in (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
+            )
+            if self.curious:
+                assert self.forward_model is not None
+                with torch.no_grad():
+                    err = self.forward_model.prediction_error(state, action, next_state)
+                r_c = self.normaliser(err)
+                reward = mix_rewards(reward, r_c, s.eta)
+                curiosity_min = min(curiosity_min, float(r_c.min()))
+                curiosity_max = max(curiosity_max, float(r_c.max()))
+
+            with torch.no_grad():
+                next_q = self.critic(next_state, goal, self.actor(next_state, goal))
+                target = losses.critic_target(reward, next_q, done, s.gamma, s.horizon)
+            q = self.critic(state, goal, action)
+            critic_loss = losses.critic_loss(q, target)
+            self.critic_optim.zero_grad(set_to_none=True)
+            critic_loss.backward()
+            self.critic_optim.step()
+
+            self.critic.requires_grad_(False)
+            actor_loss = losses.actor_loss(self.critic(state, goal, self.actor(state, goal)))
+            self.actor_optim.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_optim.step()
+            self.critic.requires_grad_(True)
+
+            stats = [q.detach().mean(), critic_loss.detach(), actor_loss.detach()]
+            if self.curious:
+                assert self.forward_model is not None
+                fm_loss = losses.forward_model_loss(self.forward_model(state, action), next_state)
+                self.forward_model_optim.zero_grad(set_to_none=True)
+                fm_loss.backward()
+                self.forward_model_optim.step()
+                stats += [fm_loss.detach(), r_c.mean()]
+            else:
+                stats += [torch.zeros((), device=self.device)] * 2
+            sums += torch.stack(stats)
+        mean = (sums / max(n_updates, 1)).tolist()
+        out = {"q_mean": mean[0], "critic_loss": mean[1], "actor_loss": mean[2]}
+        if self.curious:
+            out.update(
+                forward_model_loss=mean[3],
+                curiosity_mean=mean[4],
+                curiosity_min=curiosity_min,
+                curiosity_max=curiosity_max,
+            )
+        return out

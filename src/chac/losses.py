@@ -1,0 +1,32 @@
+"""The losses of one level's actor, critic and forward model."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+
+def critic_target(
+    reward: torch.Tensor,
+    next_q: torch.Tensor,
+    done: torch.Tensor,
+    gamma: float,
+    horizon: int,
+) -> torch.Tensor:
+    """r + gamma * Q(s', pi(s')) * (1 - done), clipped to the reachable range [-horizon, 0]."""
+    return (reward + gamma * next_q * (1.0 - done)).clamp(-float(horizon), 0.0)
+
+
+def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean squared TD error (no target network, as in both reference implementations)."""
+    return F.mse_loss(q, target)
+
+
+def actor_loss(q_of_policy: torch.Tensor) -> torch.Tensor:
+    """DDPG's deterministic policy gradient: maximise Q(s, g, pi(s, g))."""
+    return -q_of_policy.mean()
+
+
+def forward_model_loss(predicted_next: torch.Tensor, next_state: torch.Tensor) -> torch.Tensor:
+    """Mean squared error of the predicted next state."""
+    return F.mse_loss(predicted_next, next_state)

@@ -1,0 +1,74 @@
+"""One level's replay: a preallocated float32 ring buffer with uniform sampling."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Batch:
+    """A sampled batch; ``reward`` is the extrinsic reward as stored (curiosity is mixed later)."""
+
+    state: np.ndarray
+    action: np.ndarray
+    reward: np.ndarray
+    next_state: np.ndarray
+    goal: np.ndarray
+    done: np.ndarray
+
+
+class ReplayBuffer:
+    """Transitions (s, a, r, s', g, done) of one level, overwriting the oldest when full."""
+
+    def __init__(self, capacity: int, state_dim: int, action_dim: int, goal_dim: int):
+        if capacity <= 0:
+            raise ValueError(f"replay capacity must be positive, got {capacity}")
+        self.capacity = int(capacity)
+        self.state = np.zeros((capacity, state_dim), dtype=np.float32)
+        self.action = np.zeros((capacity, action_dim), dtype=np.float32)
+        self.reward = np.zeros(capacity, dtype=np.float32)
+        self.next_state = np.zeros((capacity, state_dim), dtype=np.float32)
+        self.goal = np.zeros((capacity, goal_dim), dtype=np.float32)
+        self.done = np.zeros(capacity, dtype=np.float32)
+        self.size = 0
+        """How many transitions it holds (at most ``capacity``)."""
+        self.cursor = 0
+        """Where the next transition goes."""
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(
+        self,
+        state: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_state: np.ndarray,
+        goal: np.ndarray,
+        done: bool,
+    ) -> None:
+        i = self.cursor
+        self.state[i] = state
+        self.action[i] = action
+        self.reward[i] = reward
+        self.next_state[i] = next_state
+        self.goal[i] = goal
+        self.done[i] = done
+        self.cursor = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """``batch_size`` transitions drawn uniformly with replacement."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        idx = rng.integers(0, self.size, size=batch_size)
+        return Batch(
+            self.state[idx],
+            self.action[idx],
+            self.reward[idx],
+            self.next_state[idx],
+            self.goal[idx],
+            self.done[idx],
+        )

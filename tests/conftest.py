@@ -1,0 +1,106 @@
+"""Shared test fixtures: a 1-D line world whose every step is known, and scripted levels."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from chac.envs.base import HACGoalEnv
+from chac.hierarchy import Hierarchy
+from chac.level import Level, LevelSettings
+
+
+class LineEnv(HACGoalEnv):
+    """x on a line; an action in [-1, 1] moves x by exactly that much. Goal at x = goal."""
+
+    def __init__(self, start: float = 0.0, goal: float = 5.0, threshold: float = 0.1):
+        box = spaces.Box(-10.0, 10.0, shape=(1,), dtype=np.float64)
+        self.observation_space = spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.goal_threshold = np.array([threshold])
+        self.subgoal_threshold = np.array([threshold])
+        self.subgoal_offset = np.zeros(1)
+        self.subgoal_half_range = np.full(1, 10.0)
+        self.start, self.goal = start, goal
+        self.x = start
+
+    def project_to_goal(self, state):
+        return np.asarray(state)[..., :1]
+
+    def project_to_subgoal(self, state):
+        return np.asarray(state)[..., :1]
+
+    def _obs(self):
+        x = np.array([self.x])
+        return {"observation": x, "achieved_goal": x.copy(), "desired_goal": np.array([self.goal])}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = self.start
+        return self._obs(), {}
+
+    def step(self, action):
+        self.x = float(np.clip(self.x + float(np.clip(action[0], -1, 1)), -10, 10))
+        obs = self._obs()
+        r = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
+        return obs, r, False, False, {"is_success": r == 0.0}
+
+
+def make_hierarchy(
+    env: LineEnv,
+    time_scales: list[int],
+    policies: list[Callable[[np.ndarray, np.ndarray], np.ndarray]],
+    subgoal_test_prob: float = 0.0,
+    eta: float = 1.0,
+    seed: int = 0,
+) -> Hierarchy:
+    """A hierarchy whose level i acts by ``policies[i](state, goal)`` (no exploration)."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    spec = env.hac_spec()
+    levels = []
+    k = len(time_scales)
+    for i in range(k):
+        if i == 0:
+            offset, half = np.zeros(1), np.ones(1)
+        else:
+            offset, half = spec.subgoal_offset, spec.subgoal_half_range
+        settings = LevelSettings(
+            horizon=time_scales[i],
+            buffer_capacity=10_000,
+            eta=eta,
+            hidden=(8,),
+            forward_model_hidden=(8,),
+        )
+        level = Level(i, 1, 1, offset, half, settings, torch.device("cpu"), rng)
+        policy = policies[i]
+        level.act = lambda state, goal, explore, policy=policy: np.asarray(
+            policy(state, goal), dtype=np.float64
+        )
+        levels.append(level)
+    return Hierarchy(spec, levels, time_scales, subgoal_test_prob=subgoal_test_prob, rng=rng)
+
+
+def stored(level: Level) -> list[tuple]:
+    """The transitions a level's buffer holds, as (s, a, r, s', g, done) tuples of floats."""
+    b = level.buffer
+    return [
+        (
+            float(b.state[i, 0]),
+            float(b.action[i, 0]),
+            float(b.reward[i]),
+            float(b.next_state[i, 0]),
+            float(b.goal[i, 0]),
+            bool(b.done[i]),
+        )
+        for i in range(len(b))
+    ]
+
+
+@pytest.fixture
+def line_env() -> LineEnv:
+    return LineEnv()

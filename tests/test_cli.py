@@ -1,0 +1,193 @@
+"""`chac train` from the command line: what it writes, and one-line errors with status 2."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+from chac.cli import main
+from chac.config import TrainConfig, field_docs
+
+TINY = [
+    "--epochs",
+    "1",
+    "--train-episodes",
+    "3",
+    "--test-episodes",
+    "2",
+    "--pretrain-episodes",
+    "1",
+    "--min-buffer",
+    "10",
+    "--updates",
+    "2",
+    "--batch-size",
+    "16",
+]
+
+
+def test_train_writes_config_and_progress(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--seed", "3", *TINY]) == 0
+    out = capsys.readouterr().out
+    assert "epoch   1" in out and "test" in out and "run directory" in out
+    saved = tomllib.loads((run / "config.toml").read_text())
+    assert saved["train"]["seed"] == 3 and saved["train"]["epochs"] == 1
+    assert saved["train"]["time_scales"] == [10, 10]  # the point task's preset
+    with open(run / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 1
+    row = rows[0]
+    assert row["epoch"] == "1" and row["episodes"] == "3"
+    assert 0 <= float(row["test/success"]) <= 1 and int(row["env_steps"]) > 0
+    for col in (
+        "level0/subgoal_success",
+        "level0/q_mean",
+        "level1/critic_loss",
+        "level1/actor_loss",
+        "level0/forward_model_loss",
+        "level0/curiosity_mean",
+        "level0/curiosity_min",
+        "level0/curiosity_max",
+        "wall_time",
+        "train/success",
+    ):
+        assert col in row and row[col] != ""
+
+
+def test_saved_config_can_be_given_back(tmp_path):
+    first = tmp_path / "a"
+    assert main(["train", "--run-dir", str(first), "--eta", "0.75", *TINY]) == 0
+    second = tmp_path / "b"
+    assert main(["train", "--config", str(first / "config.toml"), "--run-dir", str(second)]) == 0
+    a = tomllib.loads((first / "config.toml").read_text())["train"]
+    b = tomllib.loads((second / "config.toml").read_text())["train"]
+    a.pop("run_dir"), b.pop("run_dir")
+    assert a == b and b["eta"] == 0.75
+
+
+def test_config_file_and_command_line_precedence(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        "eta = 0.25\nseed = 7\ntime-scales = [5, 6]\nepochs = 1\ntrain_episodes = 2\n"
+        "test_episodes = 1\npretrain_episodes = 5\n"
+    )
+    run = tmp_path / "r"
+    assert main(["train", "--config", str(cfg), "--seed", "8", "--run-dir", str(run)]) == 0
+    saved = tomllib.loads((run / "config.toml").read_text())["train"]
+    assert (saved["eta"], saved["seed"], saved["time_scales"]) == (0.25, 8, [5, 6])
+
+
+def test_every_option_is_documented():
+    docs = field_docs()
+    for name in TrainConfig.__dataclass_fields__:
+        assert docs.get(name), f"TrainConfig.{name} has no docstring"
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    for name in TrainConfig.__dataclass_fields__:
+        assert "--" + name.replace("_", "-") in result.stdout
+
+
+def test_runs_named_env_exp_seed_time(tmp_path):
+    assert main(["train", "--runs-dir", str(tmp_path), "--eta", "1", *TINY]) == 0
+    (run,) = tmp_path.iterdir()
+    env, exp, seed, stamp = run.name.split("__")
+    assert (env, exp, seed) == ("chac-PointFourRooms-v0", "hac", "0") and len(stamp) == 15
+
+
+BAD_INPUTS = [
+    (["--env", "NoSuchEnv-v9"], "unknown env id"),
+    (["--levels", "2", "--time-scales", "10,10,10"], "one value per level"),
+    (["--levels", "3"], "needs --time-scales"),
+    (["--eta", "1.5"], "--eta must lie in [0, 1]"),
+    (["--eta", "-0.1"], "--eta must lie in [0, 1]"),
+    (["--eta", "high"], "--eta must be a number"),
+    (["--eta", "nan"], "finite"),
+    (["--batch-size", "0"], "--batch-size must be positive"),
+    (["--epochs", "-1"], "--epochs must be positive"),
+    (["--hidden", "64,0"], "--hidden must be positive"),
+    (["--hidden", "64,x"], "comma-separated list of integers"),
+    (["--time-scales", "1,10"], "at least 2"),
+    (["--levels", "5", "--time-scales", "2,2,2,2,2"], "--levels must be 1 to 4"),
+    (["--seed", "1.5"], "--seed must be an integer"),
+    (["--config", "/no/such/file.toml"], "cannot read config file"),
+    (["--device", "tpu"], "--device must be"),
+    (["--no-such-option"], "unrecognized arguments"),
+    (["--gamma", "0"], "--gamma must lie in (0, 1]"),
+    (["--random-action-prob", "2"], "must lie in [0, 1]"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), BAD_INPUTS)
+def test_bad_input_gets_one_line_and_status_2(tmp_path, args, message):
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--runs-dir", str(tmp_path), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("eta = [", "not valid TOML"),
+        ("colour = 'red'", "unknown option 'colour'"),
+        ("eta = 'half'", "eta must be a number"),
+        ("time_scales = 'a,b'", "list of integers"),
+    ],
+)
+def test_bad_config_file_gets_one_line_and_status_2(tmp_path, content, message):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(content)
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--config", str(cfg)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and message in result.stderr
+
+
+def test_cuda_without_cuda_is_a_clear_error(tmp_path):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "chac.cli",
+            "train",
+            "--device",
+            "cuda",
+            "--runs-dir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2 and "CUDA is not available" in result.stderr
+
+
+def test_existing_run_directory_is_not_overwritten(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), *TINY]) == 0
+    before = (run / "progress.csv").read_text()
+    assert main(["train", "--run-dir", str(run), *TINY]) == 2
+    assert (run / "progress.csv").read_text() == before
