@@ -7,7 +7,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from chac.envs import hac_spec_of, make_env
-from chac.envs.point_four_rooms import WALL_HALF, PointFourRoomsEnv, move, room_of
+from chac.envs.point_four_rooms import (
+    DOOR_CENTRE,
+    DOOR_HALF,
+    WALL_HALF,
+    PointFourRoomsEnv,
+    move,
+    room_of,
+)
 
 
 def test_passes_gymnasiums_env_checker():
@@ -79,8 +86,9 @@ def test_random_walk_never_enters_a_wall():
     for _ in range(3000):
         obs, *_ = env.step(env.action_space.sample())
         x, y = obs["observation"]
-        inside_cross = (abs(x) < WALL_HALF and not 0.35 <= abs(y) <= 0.65) or (
-            abs(y) < WALL_HALF and not 0.35 <= abs(x) <= 0.65
+        lo, hi = DOOR_CENTRE - DOOR_HALF, DOOR_CENTRE + DOOR_HALF
+        inside_cross = (abs(x) < WALL_HALF and not lo <= abs(y) <= hi) or (
+            abs(y) < WALL_HALF and not lo <= abs(x) <= hi
         )
         assert not inside_cross and abs(x) <= 1.0 and abs(y) <= 1.0
 

@@ -1,8 +1,8 @@
 """PointFourRooms: a point in four rooms with walls, the built-in task that needs no simulator.
 
 The arena is the square [-1, 1]^2, split into four rooms by a cross of walls (half-thickness 0.05)
-with one doorway (width 0.3, centred at +-0.5) in each of the four wall arms. The state is the
-point's position (x, y); an action in [-1, 1]^2 moves it by up to 0.1 per axis. The point is
+with one doorway (width 0.5, centred at +-0.5) in each of the four wall arms. The state is the
+point's position (x, y); an action in [-1, 1]^2 moves it by up to 0.15 per axis. The point is
 kinematic (its action is its displacement, it keeps no velocity), so a step is cheap and the task
 is learned in minutes, while it still needs subgoals through the doorways: start and goal always
 lie in different rooms, as in the paper's Ant four rooms.
@@ -26,9 +26,9 @@ WALL_HALF = 0.05
 """Half-thickness of the inner walls."""
 DOOR_CENTRE = 0.5
 """Distance of each doorway's centre from the arena centre, along its wall."""
-DOOR_HALF = 0.15
+DOOR_HALF = 0.25
 """Half-width of each doorway."""
-MAX_STEP = 0.1
+MAX_STEP = 0.15
 """Largest displacement per axis of one action."""
 ROOM_MARGIN = 0.15
 """Starts and goals keep this far from every wall: abs coordinate in [ROOM_MARGIN, 1 - ROOM_MARGIN]."""
@@ -84,7 +84,7 @@ class PointFourRoomsEnv(HACGoalEnv):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, render_mode: str | None = None, goal_threshold: float = 0.08):
+    def __init__(self, render_mode: str | None = None, goal_threshold: float = 0.1):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
