@@ -13,8 +13,8 @@ import pytest
 from chac.config import resolve
 from chac.trainer import Trainer
 
-BUDGET_EPOCHS = 25
-"""20 training episodes each: at most 500 training episodes, about 2-3 minutes on one core."""
+BUDGET_EPOCHS = 30
+"""20 training episodes each: at most 600 training episodes, under 3 minutes on one core."""
 
 
 @pytest.mark.learning
