@@ -75,7 +75,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _train(args: argparse.Namespace) -> int:
     from chac.config import resolve
-    from chac.envs import UnknownEnvError
     from chac.trainer import Trainer
 
     given = vars(args)
@@ -83,11 +82,8 @@ def _train(args: argparse.Namespace) -> int:
     cli_values = {
         name: coerce(name, value, "command line") for name, value in given.items() if name in FIELD_TYPES
     }
-    try:
-        config, origin = resolve(file_values, cli_values)
-        trainer = Trainer(config, origin)
-    except UnknownEnvError as e:
-        raise ConfigError(str(e)) from None
+    config, origin = resolve(file_values, cli_values)
+    trainer = Trainer(config, origin)
     preset = [f"{n}={_format_default(getattr(config, n))}" for n, o in origin.items() if o == "preset"]
     print(
         f"chac train: env {config.env}, eta {config.eta:g}, {config.levels} levels, "

@@ -24,7 +24,7 @@ import torch
 
 from chac import __version__
 from chac.config import ConfigError, TrainConfig
-from chac.envs import hac_spec_of, make_env
+from chac.envs import make_hac_env
 from chac.envs.base import HACSpec
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
@@ -138,11 +138,7 @@ class Trainer:
         random.seed(config.seed)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
-        self.env = make_env(config.env)
-        try:
-            self.spec = hac_spec_of(self.env)
-        except TypeError as e:
-            raise ConfigError(f"env {config.env!r} cannot be trained with HAC: {e}") from None
+        self.env, self.spec = make_hac_env(config)
         self.hierarchy = build_hierarchy(config, self.spec, self.device, self.rng)
         self.columns = metric_columns(config.levels)
         self.episodes = 0

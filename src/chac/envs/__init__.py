@@ -15,6 +15,7 @@ __all__ = [
     "goal_reached",
     "hac_spec_of",
     "make_env",
+    "make_hac_env",
     "preset_for",
     "sparse_reward",
 ]
@@ -49,6 +50,26 @@ def preset_for(env_id: str) -> dict[str, Any]:
 
 class UnknownEnvError(ValueError):
     """The env id is not registered."""
+
+
+def make_hac_env(config: Any, render_mode: str | None = None) -> tuple[gym.Env, HACSpec]:
+    """The environment of a run and its :class:`HACSpec`.
+
+    ``config`` is a :class:`chac.config.TrainConfig`. Problems the user can fix (unknown id, an env
+    that does not describe what HAC needs) raise :class:`chac.config.ConfigError` with one line.
+    """
+    from chac.config import ConfigError
+
+    kwargs = {} if render_mode is None else {"render_mode": render_mode}
+    try:
+        env = make_env(config.env, **kwargs)
+    except UnknownEnvError as e:
+        raise ConfigError(str(e)) from None
+    try:
+        spec = hac_spec_of(env)
+    except TypeError as e:
+        raise ConfigError(f"env {config.env!r} cannot be trained with HAC: {e}") from None
+    return env, spec
 
 
 def make_env(env_id: str, **kwargs: Any) -> gym.Env:
