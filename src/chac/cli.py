@@ -1,13 +1,20 @@
-"""The ``chac`` command line: ``chac train`` and its options, one per field of TrainConfig."""
+"""The ``chac`` command line: train, eval, plot, report and sweep.
+
+``chac train``'s options are generated from the fields of :class:`chac.config.TrainConfig` (their
+docstrings are the help texts). Every mistake of the user's gets one line on stderr and exit status 2.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import fields
+from pathlib import Path
 from typing import Any, NoReturn
 
+from chac.checkpoint import CheckpointError
 from chac.config import FIELD_TYPES, ConfigError, TrainConfig, coerce, field_docs, load_config_file
 
 EXIT_USAGE = 2
@@ -28,23 +35,9 @@ def _format_default(value: Any) -> str:
     return str(value)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="chac",
-        description="Curious Hierarchical Actor-Critic (CHAC) and HAC for goal-conditioned RL.",
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-    train = sub.add_parser(
-        "train",
-        help="train a hierarchy on an environment",
-        description=(
-            "Train CHAC (or HAC with --eta 1). Values come from the defaults (the paper's "
-            "settings), then the environment's preset, then --config, then these options."
-        ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    train.add_argument(
+def add_train_options(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
+    """One --option per TrainConfig field (values are parsed and checked later, by coerce)."""
+    parser.add_argument(
         "--config",
         metavar="FILE",
         default=argparse.SUPPRESS,
@@ -53,24 +46,143 @@ def build_parser() -> argparse.ArgumentParser:
     docs = field_docs()
     defaults = TrainConfig()
     for f in fields(TrainConfig):
+        if f.name in skip:
+            continue
         flag = "--" + f.name.replace("_", "-")
-        default = getattr(defaults, f.name)
-        help_text = f"{docs.get(f.name, '')} [default: {_format_default(default)}]"
+        doc = docs.get(f.name, "")
         if FIELD_TYPES[f.name] is bool:
-            train.add_argument(
-                flag,
-                dest=f.name,
-                action="store_const",
-                const=True,
-                default=argparse.SUPPRESS,
-                help=docs.get(f.name, ""),
+            parser.add_argument(
+                flag, dest=f.name, action="store_const", const=True, default=argparse.SUPPRESS, help=doc
             )
         else:
             metavar = "N,N,..." if FIELD_TYPES[f.name] is tuple else f.name.upper()
-            train.add_argument(flag, dest=f.name, metavar=metavar, default=argparse.SUPPRESS, help=help_text)
-    # The defaults are shown in the help strings themselves (they are SUPPRESSed in argparse).
-    train.formatter_class = argparse.HelpFormatter
+            default = _format_default(getattr(defaults, f.name))
+            parser.add_argument(
+                flag,
+                dest=f.name,
+                metavar=metavar,
+                default=argparse.SUPPRESS,
+                help=f"{doc} [default: {default}]",
+            )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="chac",
+        description="Curious Hierarchical Actor-Critic (CHAC) and HAC for goal-conditioned RL.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    train = sub.add_parser(
+        "train",
+        help="train a hierarchy on an environment",
+        description=(
+            "Train CHAC (or HAC with --eta 1). Values come from the defaults shown (the paper's "
+            "settings), then the environment's preset, then --config, then these options."
+        ),
+    )
+    train.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        default=argparse.SUPPRESS,
+        help="continue the run in RUN_DIR from its latest checkpoint (only --epochs "
+        "and --quiet may be given with it)",
+    )
+    add_train_options(train)
+
+    ev = sub.add_parser(
+        "eval",
+        help="evaluate a saved policy greedily",
+        description="Greedy evaluation of a run's best or latest policy.",
+    )
+    ev.add_argument("run_dir", metavar="RUN_DIR")
+    ev.add_argument(
+        "--episodes", type=int, default=None, help="episodes to run [default: the run's test episodes]"
+    )
+    ev.add_argument(
+        "--checkpoint", default="best", choices=["best", "latest"], help="which policy [default: best]"
+    )
+    ev.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of the evaluation episodes [default: the run's seed, which replays "
+        "the episodes that epoch was tested on]",
+    )
+    ev.add_argument(
+        "--video",
+        metavar="OUT",
+        default=None,
+        help="record the episodes to OUT (.mp4 or .gif) with goal and subgoal markers",
+    )
+    ev.add_argument("--device", default="cpu", help="torch device [default: cpu]")
+
+    plot = sub.add_parser(
+        "plot",
+        help="plot success curves over seeds",
+        description="Learning curves: mean +- std over seeds, one per configuration.",
+    )
+    plot.add_argument("paths", nargs="+", metavar="RUN_DIR_OR_SWEEP")
+    plot.add_argument("--out", required=True, help="output image (.png, .pdf, .svg)")
+    plot.add_argument(
+        "--x",
+        choices=["epochs", "steps"],
+        default="epochs",
+        help="x axis: epochs or env steps [default: epochs]",
+    )
+    plot.add_argument(
+        "--metric", default="test/success", help="a progress.csv column [default: test/success]"
+    )
+    plot.add_argument(
+        "--group-by", default=None, help="config key to group runs by [default: every key that differs]"
+    )
+    plot.add_argument("--title", default=None, help="figure title")
+
+    report = sub.add_parser(
+        "report",
+        help="table of final success per configuration",
+        description="Final test success per configuration: mean, std, "
+        "interquartile mean and its 95%% bootstrap interval.",
+    )
+    report.add_argument("paths", nargs="+", metavar="RUN_DIR_OR_SWEEP")
+    report.add_argument("--metric", default="test/success", help="a progress.csv column")
+    report.add_argument("--group-by", default=None, help="config key to group runs by")
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a grid of eta x seeds",
+        description=(
+            "Run every (eta, seed) of the grid, one training per core (or on Ray). "
+            "Running it again skips finished runs and resumes interrupted ones."
+        ),
+    )
+    sweep.add_argument("--eta", default="1,0.75,0.5,0.25", help="eta values [default: 1,0.75,0.5,0.25]")
+    sweep.add_argument("--seeds", default="0-6", help="seeds, e.g. 0-6 or 0,3,5 [default: 0-6]")
+    sweep.add_argument("--sweep-dir", default=None, help="where the runs go [default: sweeps/{env}__{time}]")
+    sweep.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local: processes on this machine; ray: Ray Tune [default: local]",
+    )
+    sweep.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="runs at a time (local), CPUs for local Ray [default: the cores]",
+    )
+    sweep.add_argument(
+        "--ray-address", default=None, help="address of a running Ray cluster [default: start Ray locally]"
+    )
+    add_train_options(sweep, skip=("eta", "seed", "run_dir", "runs_dir", "quiet", "threads"))
     return parser
+
+
+def _train_values(given: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    file_values = load_config_file(given["config"]) if "config" in given else {}
+    cli_values = {n: coerce(n, v, "command line") for n, v in given.items() if n in FIELD_TYPES}
+    return file_values, cli_values
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -78,21 +190,36 @@ def _train(args: argparse.Namespace) -> int:
     from chac.trainer import Trainer
 
     given = vars(args)
-    file_values = load_config_file(given["config"]) if "config" in given else {}
-    cli_values = {
-        name: coerce(name, value, "command line") for name, value in given.items() if name in FIELD_TYPES
-    }
-    config, origin = resolve(file_values, cli_values)
-    trainer = Trainer(config, origin)
-    preset = [f"{n}={_format_default(getattr(config, n))}" for n, o in origin.items() if o == "preset"]
-    print(
-        f"chac train: env {config.env}, eta {config.eta:g}, {config.levels} levels, "
-        f"time scales {_format_default(config.time_scales)}, seed {config.seed}, "
-        f"device {trainer.device}",
-        flush=True,
-    )
-    if preset:
-        print(f"preset of {config.env}: {', '.join(preset)}", flush=True)
+    if "resume" in given:
+        extra = sorted(n for n in given if n in FIELD_TYPES and n not in ("epochs", "quiet"))
+        if extra or "config" in given:
+            names = ", ".join(
+                "--" + n.replace("_", "-") for n in extra + (["config"] if "config" in given else [])
+            )
+            raise ConfigError(f"--resume continues a run with its own config; drop {names}")
+        epochs = coerce("epochs", given["epochs"], "command line") if "epochs" in given else None
+        trainer = Trainer.resume(given["resume"], epochs=epochs)
+        if "quiet" in given:
+            trainer.config.quiet = True
+        print(
+            f"chac train: resuming {trainer.run_dir} after epoch {trainer.epoch} "
+            f"(of {trainer.config.epochs})",
+            flush=True,
+        )
+    else:
+        file_values, cli_values = _train_values(given)
+        config, origin = resolve(file_values, cli_values)
+        trainer = Trainer(config, origin)
+        config = trainer.config
+        preset = [f"{n}={_format_default(getattr(config, n))}" for n, o in origin.items() if o == "preset"]
+        print(
+            f"chac train: env {config.env}, eta {config.eta:g}, {config.levels} levels, "
+            f"time scales {_format_default(config.time_scales)}, seed {config.seed}, "
+            f"device {trainer.device}",
+            flush=True,
+        )
+        if preset:
+            print(f"preset of {config.env}: {', '.join(preset)}", flush=True)
     history = trainer.train()
     print(f"run directory: {trainer.run_dir}", flush=True)
     if history:
@@ -105,19 +232,112 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval(args: argparse.Namespace) -> int:
+    from chac.evaluate import evaluate
+
+    result = evaluate(
+        args.run_dir,
+        which=args.checkpoint,
+        episodes=args.episodes,
+        seed=args.seed,
+        video=args.video,
+        device=args.device,
+    )
+    print(
+        f"{args.checkpoint} policy (epoch {result.epoch}): success rate {result.success_rate:.3f} "
+        f"over {result.episodes} episodes (recorded in training: {result.recorded_test_success:.3f})"
+    )
+    if result.video:
+        print(f"video: {result.video}")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from chac import plotting
+    from chac.results import find_runs, group_runs
+
+    groups = group_runs(find_runs(args.paths), args.group_by)
+    if any(args.metric not in r.rows[0] for rs in groups.values() for r in rs):
+        raise ConfigError(f"--metric {args.metric!r} is not a column of every run's progress.csv")
+    out = Path(args.out)
+    if out.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise ConfigError(f"--out must end in .png, .pdf or .svg, got {out.name}")
+    try:
+        path = plotting.save(plotting.plot_curves(groups, args.metric, args.x, args.title), out)
+    except OSError as e:
+        raise ConfigError(f"cannot write {out}: {e.strerror or e}") from None
+    print(f"{path}: {len(groups)} configuration(s), {sum(len(g) for g in groups.values())} run(s)")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from chac.results import find_runs, group_runs
+    from chac.stats import summarise
+
+    groups = group_runs(find_runs(args.paths), args.group_by)
+    width = max(len("configuration"), *(len(k) for k in groups))
+    print(f"{'configuration':<{width}}  runs  mean   std    IQM    95% CI (IQM)")
+    for label, runs in groups.items():
+        finals = [r.rows[-1].get(args.metric, float("nan")) for r in runs]
+        s = summarise(finals)
+        print(
+            f"{label:<{width}}  {s.n:4d}  {s.mean:.3f}  {s.std:.3f}  {s.iqm:.3f}  "
+            f"[{s.ci_low:.3f}, {s.ci_high:.3f}]"
+        )
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from chac import sweep
+
+    given = {
+        k: v
+        for k, v in vars(args).items()
+        if k not in ("eta", "seeds", "sweep_dir", "backend", "workers", "ray_address", "command")
+    }
+    file_values, cli_values = _train_values(given)
+    for key in ("eta", "seed"):
+        file_values.pop(key, None)
+    etas, seeds = sweep.parse_etas(args.eta), sweep.parse_seeds(args.seeds)
+    if args.workers <= 0:
+        raise ConfigError(f"--workers must be positive, got {args.workers}")
+    env = cli_values.get("env") or file_values.get("env") or TrainConfig.env
+    sweep_dir = Path(args.sweep_dir or f"sweeps/{env.replace('/', '-')}__{time.strftime('%Y%m%d-%H%M%S')}")
+    configs = sweep.plan(sweep_dir, etas, seeds, file_values, cli_values)
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    states = [sweep.status(c) for c in configs]
+    print(
+        f"chac sweep: {len(configs)} runs in {sweep_dir} ({states.count('finished')} finished, "
+        f"{states.count('interrupted')} to resume), backend {args.backend}",
+        flush=True,
+    )
+    if args.backend == "ray":
+        sweep.run_ray(configs, args.workers, args.ray_address)
+    else:
+        sweep.run_local(configs, args.workers)
+    print(
+        f"sweep directory: {sweep_dir} (chac plot {sweep_dir} --out curves.png; chac report {sweep_dir})",
+        flush=True,
+    )
+    return 0
+
+
+COMMANDS = {"train": _train, "eval": _eval, "plot": _plot, "report": _report, "sweep": _sweep}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        if args.command == "train":
-            return _train(args)
-    except ConfigError as e:
+        return COMMANDS[args.command](args)
+    except (ConfigError, CheckpointError) as e:
         print(f"chac {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"chac {args.command}: interrupted", file=sys.stderr)
         return 130
-    parser.error(f"unknown command {args.command!r}")
 
 
 if __name__ == "__main__":

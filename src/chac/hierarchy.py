@@ -13,6 +13,7 @@ attempts ends it stores the hindsight goal transitions of that sequence (see
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -81,6 +82,7 @@ class Hierarchy:
         self.steps = 0
         self.episode_over = False
         self._env: gym.Env | None = None
+        self._on_step: Callable[[], None] | None = None
         self._given: list[int] = []
         self._reached: list[int] = []
 
@@ -106,9 +108,20 @@ class Hierarchy:
             ]
         )
 
-    def run_episode(self, env: gym.Env, obs: dict[str, Any], train: bool) -> EpisodeResult:
-        """One episode from ``obs`` (just returned by ``env.reset``); greedy unless ``train``."""
+    def run_episode(
+        self,
+        env: gym.Env,
+        obs: dict[str, Any],
+        train: bool,
+        on_step: Callable[[], None] | None = None,
+    ) -> EpisodeResult:
+        """One episode from ``obs`` (just returned by ``env.reset``); greedy unless ``train``.
+
+        ``on_step`` is called after every primitive action (e.g. to record a video frame; the
+        current goals of all levels are in ``self.goals`` then).
+        """
         self._env = env
+        self._on_step = on_step
         self.training = train
         self.steps = 0
         self.episode_over = False
@@ -129,6 +142,8 @@ class Hierarchy:
         obs, _, terminated, truncated, _ = self._env.step(action.astype(np.float32))
         self.steps += 1
         self.episode_over = bool(terminated or truncated)
+        if self._on_step is not None:
+            self._on_step()
         return np.asarray(obs["observation"])
 
     def _run_level(self, i: int, state: np.ndarray, under_test: bool) -> _Outcome:

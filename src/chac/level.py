@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -158,3 +159,41 @@ class Level:
                 curiosity_max=curiosity_max,
             )
         return out
+
+    # --- checkpoints -------------------------------------------------------------------------
+    def policy_state_dict(self) -> dict[str, Any]:
+        """The networks only: enough to act (and evaluate) with this level."""
+        state: dict[str, Any] = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict()}
+        if self.forward_model is not None:
+            state["forward_model"] = self.forward_model.state_dict()
+        return state
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything this level needs to continue training exactly where it stopped."""
+        state = self.policy_state_dict()
+        state.update(
+            actor_optim=self.actor_optim.state_dict(),
+            critic_optim=self.critic_optim.state_dict(),
+            buffer=self.buffer.state_dict(),
+            curiosity_history=[self.normaliser.err_min, self.normaliser.err_max],
+        )
+        if self.forward_model is not None:
+            state["forward_model_optim"] = self.forward_model_optim.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any], policy_only: bool = False) -> None:
+        """Restore what :meth:`state_dict` (or, with ``policy_only``, :meth:`policy_state_dict`) saved."""
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        if self.forward_model is not None:
+            if "forward_model" not in state:
+                raise ValueError("the checkpoint has no forward model (it was trained with eta = 1)")
+            self.forward_model.load_state_dict(state["forward_model"])
+        if policy_only:
+            return
+        self.actor_optim.load_state_dict(state["actor_optim"])
+        self.critic_optim.load_state_dict(state["critic_optim"])
+        if self.forward_model is not None:
+            self.forward_model_optim.load_state_dict(state["forward_model_optim"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.normaliser.err_min, self.normaliser.err_max = (float(v) for v in state["curiosity_history"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 
 @dataclass
@@ -72,3 +73,28 @@ class ReplayBuffer:
             self.goal[idx],
             self.done[idx],
         )
+
+    def state_dict(self) -> dict[str, torch.Tensor | int]:
+        """The filled part of the buffer and its cursor, as tensors (for checkpoints)."""
+        n = self.size
+        arrays = {name: torch.from_numpy(getattr(self, name)[:n].copy()) for name in _FIELDS}
+        return {**arrays, "size": n, "cursor": self.cursor, "capacity": self.capacity}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor | int]) -> None:
+        if int(state["capacity"]) != self.capacity:
+            raise ValueError(
+                f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
+            )
+        n = int(state["size"])
+        for name in _FIELDS:
+            array = getattr(self, name)
+            saved = state[name].numpy()
+            if saved.shape[1:] != array.shape[1:]:
+                raise ValueError(f"replay {name} has shape {saved.shape[1:]} in the checkpoint, "
+                                 f"{array.shape[1:]} configured")
+            array[:n] = saved
+        self.size = n
+        self.cursor = int(state["cursor"])
+
+
+_FIELDS = ("state", "action", "reward", "next_state", "goal", "done")

@@ -10,24 +10,36 @@ for each epoch:
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import dataclasses
+import json
 import math
+import os
 import random
+import subprocess
+import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+import gymnasium as gym
 import numpy as np
 import tomli_w
 import torch
+from tqdm import tqdm
 
-from chac import __version__
-from chac.config import ConfigError, TrainConfig
+from chac import __version__, checkpoint
+from chac.config import ConfigError, TrainConfig, load_config_file
 from chac.envs import make_hac_env
 from chac.envs.base import HACSpec
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
+
+FINISHED = "finished.json"
+"""Written into the run directory when training completed."""
 
 UPDATE_METRICS = (
     "q_mean",
@@ -126,8 +138,51 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def test_seed(seed: int, epoch: int) -> int:
+    """Seed of the test environment for one epoch's test episodes: a function of (seed, epoch)
+    alone, so `chac eval` can replay exactly the episodes an epoch was tested on."""
+    return int(np.random.SeedSequence([seed, epoch]).generate_state(1)[0])
+
+
+def git_commit() -> str:
+    """The commit of the chac source tree this runs from, or 'unknown' (an installed wheel)."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=5,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if out.returncode != 0:
+        return "unknown"
+    return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def _env_rng_state(env: gym.Env) -> dict[str, Any] | None:
+    rng = getattr(env.unwrapped, "_np_random", None)
+    return None if rng is None else rng.bit_generator.state
+
+
+def _set_env_rng_state(env: gym.Env, state: dict[str, Any] | None) -> None:
+    if state is None:
+        return
+    rng = np.random.Generator(getattr(np.random, state["bit_generator"])())
+    rng.bit_generator.state = state
+    env.unwrapped._np_random = rng
+
+
 class Trainer:
-    """Owns the env, the hierarchy and the run directory of one training run."""
+    """Owns the envs, the hierarchy and the run directory of one training run.
+
+    After every epoch it writes the metrics row (progress.csv, TensorBoard) and the checkpoints
+    ``latest.pt`` (everything needed to continue) and, when test success improved, ``best.pt``.
+    :meth:`resume` rebuilds a trainer from a run directory so that the continued run produces the
+    same rows as an uninterrupted one.
+    """
 
     def __init__(self, config: TrainConfig, origin: dict[str, str] | None = None):
         config.validate()
@@ -139,13 +194,20 @@ class Trainer:
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
         self.env, self.spec = make_hac_env(config)
+        # Test episodes run in an env of their own, reseeded every epoch (see test_seed).
+        self.test_env, _ = make_hac_env(config)
         self.hierarchy = build_hierarchy(config, self.spec, self.device, self.rng)
         self.columns = metric_columns(config.levels)
+        self.epoch = 0
         self.episodes = 0
         self.env_steps = 0
+        self.elapsed = 0.0
+        """Wall-clock seconds of training so far, across resumes."""
+        self.best_test_success = float("-inf")
         self.history: list[dict[str, float]] = []
         self._first_reset = True
         self.run_dir: Path | None = None
+        self._resumed = False
 
     # --- episodes ----------------------------------------------------------------------------
     def _reset(self) -> dict[str, Any]:
@@ -168,30 +230,114 @@ class Trainer:
                 stats.append({})
         return result, stats
 
-    def test_episode(self) -> EpisodeResult:
-        return self.hierarchy.run_episode(self.env, self._reset(), train=False)
+    def test_episodes(self, epoch: int, n: int) -> list[EpisodeResult]:
+        """``n`` greedy episodes from the test env seeded for ``epoch``."""
+        results = []
+        for j in range(n):
+            obs, _ = self.test_env.reset(seed=test_seed(self.config.seed, epoch) if j == 0 else None)
+            results.append(self.hierarchy.run_episode(self.test_env, obs, train=False))
+        return results
 
-    # --- the run -----------------------------------------------------------------------------
+    # --- run directory and checkpoints -------------------------------------------------------
     def _open_run_dir(self) -> Path:
         c = self.config
         path = Path(c.run_dir) if c.run_dir else Path(c.runs_dir) / run_name(c)
         try:
             path.mkdir(parents=True, exist_ok=True)
             if (path / "progress.csv").exists():
-                raise ConfigError(f"run directory {path} already holds a run (progress.csv)")
-            saved = {"chac_version": __version__, "train": c.to_dict()}
+                raise ConfigError(
+                    f"run directory {path} already holds a run (progress.csv); "
+                    f"continue it with --resume {path}"
+                )
+            saved = {"chac_version": __version__, "git_commit": git_commit(), "train": c.to_dict()}
             (path / "config.toml").write_text(tomli_w.dumps(saved), encoding="utf-8")
         except OSError as e:
             raise ConfigError(f"cannot write run directory {path}: {e.strerror or e}") from None
         return path
 
-    def epoch_row(self, epoch: int, stats: _EpochStats, start: float) -> dict[str, float]:
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "format_version": checkpoint.FORMAT_VERSION,
+            "chac_version": __version__,
+            "config": self.config.to_dict(),
+            "epoch": self.epoch,
+            "episodes": self.episodes,
+            "env_steps": self.env_steps,
+            "elapsed": self.elapsed,
+            "best_test_success": self.best_test_success,
+            "history": [dict(row) for row in self.history],
+            "levels": [level.state_dict() for level in self.hierarchy.levels],
+            "rng": {
+                "numpy": self.rng.bit_generator.state,
+                "torch": torch.get_rng_state(),
+                "python": random.getstate(),
+                "env": _env_rng_state(self.env),
+                "first_reset": self._first_reset,
+            },
+        }
+
+    def policy_state_dict(self) -> dict[str, Any]:
+        return {
+            "format_version": checkpoint.FORMAT_VERSION,
+            "chac_version": __version__,
+            "config": self.config.to_dict(),
+            "epoch": self.epoch,
+            "test_success": self.history[-1]["test/success"] if self.history else float("nan"),
+            "levels": [level.policy_state_dict() for level in self.hierarchy.levels],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.epoch = int(state["epoch"])
+        self.episodes = int(state["episodes"])
+        self.env_steps = int(state["env_steps"])
+        self.elapsed = float(state["elapsed"])
+        self.best_test_success = float(state["best_test_success"])
+        self.history = [dict(row) for row in state["history"]]
+        for level, level_state in zip(self.hierarchy.levels, state["levels"], strict=True):
+            level.load_state_dict(level_state)
+        rng = state["rng"]
+        self.rng.bit_generator.state = rng["numpy"]
+        torch.set_rng_state(rng["torch"])
+        random.setstate(rng["python"])
+        _set_env_rng_state(self.env, rng["env"])
+        self._first_reset = bool(rng["first_reset"])
+
+    def save_checkpoints(self, improved: bool) -> None:
+        assert self.run_dir is not None
+        directory = checkpoint.checkpoint_dir(self.run_dir)
+        checkpoint.save_atomic(self.state_dict(), directory / checkpoint.LATEST)
+        if improved:
+            checkpoint.save_atomic(self.policy_state_dict(), directory / checkpoint.BEST)
+
+    @classmethod
+    def resume(cls, run_dir: str | Path, epochs: int | None = None) -> Trainer:
+        """A trainer that continues the run in ``run_dir`` from its latest checkpoint."""
+        run_dir = Path(run_dir)
+        config = load_run_config(run_dir)
+        if epochs is not None:
+            config = dataclasses.replace(config, epochs=epochs)
+        state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST)
+        check_compatible(state, config, run_dir)
+        trainer = cls(config)
+        try:
+            trainer.load_state_dict(state)
+        except (KeyError, ValueError, RuntimeError) as e:
+            reason = str(e).splitlines()[0][:160]
+            raise checkpoint.CheckpointError(
+                f"checkpoint in {run_dir} does not fit its config ({reason})"
+            ) from None
+        trainer.run_dir = run_dir
+        trainer._resumed = True
+        return trainer
+
+    # --- the run -----------------------------------------------------------------------------
+    def epoch_row(self, epoch: int, stats: _EpochStats) -> dict[str, float]:
         k = self.config.levels
         row: dict[str, float] = {
             "epoch": epoch,
             "episodes": self.episodes,
             "env_steps": self.env_steps,
-            "wall_time": time.perf_counter() - start,
+            "wall_time": self.elapsed,
             "train/success": _mean([float(s) for s in stats.train_success]),
             "test/success": _mean([float(s) for s in stats.test_success]),
         }
@@ -211,32 +357,52 @@ class Trainer:
                     row[f"level{i}/{m}"] = _mean(values)
         return row
 
-    def train(self) -> list[dict[str, float]]:
-        """Run the epochs; returns one metrics row per epoch (also in run_dir/progress.csv)."""
+    def run_epoch(self, epoch: int) -> dict[str, float]:
+        """One epoch of training and test episodes; returns its metrics row."""
         c = self.config
-        self.run_dir = self._open_run_dir()
-        start = time.perf_counter()
-        with open(self.run_dir / "progress.csv", "w", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=self.columns)
-            writer.writeheader()
-            for epoch in range(1, c.epochs + 1):
-                stats = _EpochStats()
-                for _ in range(c.train_episodes):
-                    result, update_stats = self.train_episode()
-                    stats.train_success.append(result.success)
-                    if update_stats is not None:
-                        stats.updates.append(update_stats)
-                given = np.zeros(c.levels)
-                reached = np.zeros(c.levels)
-                for _ in range(c.test_episodes):
-                    result = self.test_episode()
-                    stats.test_success.append(result.success)
-                    given += result.goals_given
-                    reached += result.goals_reached
-                stats.test_given, stats.test_reached = given, reached
-                row = self.epoch_row(epoch, stats, start)
+        started = time.perf_counter()
+        stats = _EpochStats()
+        with progress_bar(c.train_episodes, f"epoch {epoch}", quiet=c.quiet) as bar:
+            for _ in range(c.train_episodes):
+                result, update_stats = self.train_episode()
+                stats.train_success.append(result.success)
+                if update_stats is not None:
+                    stats.updates.append(update_stats)
+                bar.update()
+        given = np.zeros(c.levels)
+        reached = np.zeros(c.levels)
+        for result in self.test_episodes(epoch, c.test_episodes):
+            stats.test_success.append(result.success)
+            given += result.goals_given
+            reached += result.goals_reached
+        stats.test_given, stats.test_reached = given, reached
+        self.elapsed += time.perf_counter() - started
+        return self.epoch_row(epoch, stats)
+
+    def train(self) -> list[dict[str, float]]:
+        """Run (or continue) the epochs; returns one metrics row per epoch.
+
+        Rows also go to run_dir/progress.csv and TensorBoard. A resumed run rewrites progress.csv
+        from the checkpoint's rows first, so rows written after the last checkpoint are replaced,
+        never duplicated.
+        """
+        c = self.config
+        if not self._resumed:
+            self.run_dir = self._open_run_dir()
+        assert self.run_dir is not None
+        if self.should_stop() or self.epoch >= c.epochs:
+            self._mark_finished()
+            return self.history
+        with MetricsWriter(self.run_dir, self.columns, self.history) as writer:
+            for epoch in range(self.epoch + 1, c.epochs + 1):
+                row = self.run_epoch(epoch)
+                self.epoch = epoch
                 self.history.append(row)
-                _write_row(writer, f, row)
+                improved = row["test/success"] > self.best_test_success
+                if improved:
+                    self.best_test_success = row["test/success"]
+                self.save_checkpoints(improved)
+                writer.write(row)
                 if not c.quiet:
                     print(format_row(row, c.levels), flush=True)
                 if self.should_stop():
@@ -247,7 +413,21 @@ class Trainer:
                             flush=True,
                         )
                     break
+        self._mark_finished()
         return self.history
+
+    def _mark_finished(self) -> None:
+        """finished.json says the run is complete (a sweep skips it unless given more epochs)."""
+        assert self.run_dir is not None
+        last = self.history[-1]["test/success"] if self.history else float("nan")
+        status = {"epochs": self.epoch, "early_stop": self.should_stop(), "test_success": last}
+        path = self.run_dir / FINISHED
+        tmp = path.with_name(".finished.json.tmp")
+        try:
+            tmp.write_text(json.dumps(status), encoding="utf-8")
+            os.replace(tmp, path)
+        except OSError as e:
+            raise ConfigError(f"cannot write {path}: {e.strerror or e}") from None
 
     def should_stop(self) -> bool:
         c = self.config
@@ -259,9 +439,84 @@ class Trainer:
         )
 
 
-def _write_row(writer: csv.DictWriter, f: TextIO, row: dict[str, float]) -> None:
-    writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})
-    f.flush()
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The config a run directory was started with (its config.toml)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(f"no run directory {run_dir}")
+    values = load_config_file(run_dir / "config.toml")
+    config = dataclasses.replace(TrainConfig(), **values)
+    config.validate()
+    return config
+
+
+def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) -> None:
+    """One line naming the first setting in which a checkpoint differs from the run's config."""
+    saved = state.get("config", {})
+    for key in ("env", "levels", "time_scales", "hidden", "forward_model_hidden", "eta",
+                "buffer_episodes", "buffer_cap"):
+        mine = config.to_dict()[key]
+        if key in saved and saved[key] != mine:
+            raise checkpoint.CheckpointError(
+                f"checkpoint in {run_dir} was made with {key} = {saved[key]!r}, "
+                f"but the run's config has {mine!r}"
+            )
+
+
+class MetricsWriter:
+    """progress.csv and TensorBoard scalars, one row per epoch."""
+
+    def __init__(self, run_dir: Path, columns: list[str], previous: list[dict[str, float]]):
+        self.path = run_dir / "progress.csv"
+        self.columns = columns
+        try:
+            self.file: TextIO = open(self.path, "w", newline="", encoding="utf-8")  # noqa: SIM115
+        except OSError as e:
+            raise ConfigError(f"cannot write {self.path}: {e.strerror or e}") from None
+        self.csv = csv.DictWriter(self.file, fieldnames=columns)
+        self.csv.writeheader()
+        for row in previous:
+            self._write_csv(row)
+        self.file.flush()
+        from torch.utils.tensorboard import SummaryWriter  # slow import: only when training
+
+        self.tensorboard = SummaryWriter(log_dir=str(run_dir))
+
+    def _write_csv(self, row: dict[str, float]) -> None:
+        self.csv.writerow(
+            {k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+        )
+
+    def write(self, row: dict[str, float]) -> None:
+        self._write_csv(row)
+        self.file.flush()
+        step = int(row["epoch"])
+        for name, value in row.items():
+            if name != "epoch" and not (isinstance(value, float) and math.isnan(value)):
+                self.tensorboard.add_scalar(name, value, step)
+        self.tensorboard.flush()
+
+    def __enter__(self) -> MetricsWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.file.close()
+        self.tensorboard.close()
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+
+@contextlib.contextmanager
+def progress_bar(total: int, description: str, quiet: bool = False) -> Iterator[Any]:
+    """A tqdm bar on a terminal; nothing otherwise (the per-epoch line is the plain fallback)."""
+    if quiet or not sys.stderr.isatty():
+        yield _NoBar()
+        return
+    with tqdm(total=total, desc=description, leave=False, unit="ep") as bar:
+        yield bar
 
 
 def format_row(row: dict[str, float], levels: int) -> str:

@@ -1,0 +1,80 @@
+"""Checkpoints: written atomically, read back with one clear line for every way they can be bad.
+
+A checkpoint is a dict of tensors, numbers, strings and lists saved with ``torch.save`` and read
+with ``weights_only=True`` (no arbitrary pickles). It is first written to a temporary file in the
+same directory, flushed to disk, then renamed over the old one, so a crash or a full disk while
+writing never leaves a half-written checkpoint in place of a good one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+FORMAT_VERSION = 1
+"""Version of the checkpoint layout; a reader refuses newer ones."""
+LATEST = "latest.pt"
+"""Everything needed to continue the run, written after every epoch."""
+BEST = "best.pt"
+"""The policy of the epoch with the best test success so far (networks and config only)."""
+
+
+class CheckpointError(Exception):
+    """A checkpoint that cannot be written or used; the message is one line for the user."""
+
+
+def checkpoint_dir(run_dir: str | Path) -> Path:
+    return Path(run_dir) / "checkpoints"
+
+
+def save_atomic(state: dict[str, Any], path: str | Path) -> None:
+    """Write ``state`` to ``path`` so that ``path`` always holds either the old or the new file."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise CheckpointError(f"cannot write checkpoint {path}: {e.strerror or e}") from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    # Make the rename itself durable.
+    with contextlib.suppress(OSError):
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def load(path: str | Path) -> dict[str, Any]:
+    """Read a checkpoint, or raise :class:`CheckpointError` naming what is wrong with it."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many kinds for truncated or foreign files
+        reason = str(e).splitlines()[0][:120] if str(e) else type(e).__name__
+        raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({reason})") from None
+    if not isinstance(state, dict) or "format_version" not in state:
+        raise CheckpointError(f"{path} is not a chac checkpoint")
+    version = state["format_version"]
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {path} has format {version}, newer than this chac reads ({FORMAT_VERSION}); "
+            "upgrade chac"
+        )
+    return state

@@ -1,0 +1,112 @@
+"""Greedy evaluation of a saved policy, optionally recorded to a video with goal and subgoal markers."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from chac import checkpoint
+from chac.config import ConfigError
+from chac.envs import make_hac_env
+from chac.trainer import build_hierarchy, load_run_config, resolve_device, test_seed
+
+
+@dataclass
+class EvalResult:
+    success_rate: float
+    episodes: int
+    epoch: int
+    """The training epoch whose policy was evaluated."""
+    recorded_test_success: float
+    """The test success that epoch recorded during training (for the same seed and episodes)."""
+    video: Path | None = None
+
+
+def evaluate(
+    run_dir: str | Path,
+    which: str = "best",
+    episodes: int | None = None,
+    seed: int | None = None,
+    video: str | Path | None = None,
+    device: str = "cpu",
+    fps: int = 25,
+) -> EvalResult:
+    """Run greedy episodes with the ``best`` or ``latest`` policy of a run.
+
+    With the run's own seed and its number of test episodes, the episodes are exactly those the
+    checkpoint's epoch was tested on during training, so the success rate equals the recorded one.
+    """
+    run_dir = Path(run_dir)
+    if which not in (checkpoint.BEST.removesuffix(".pt"), checkpoint.LATEST.removesuffix(".pt")):
+        raise ConfigError(f"--checkpoint must be best or latest, got {which!r}")
+    config = load_run_config(run_dir)
+    config = dataclasses.replace(config, device=device)
+    state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / f"{which}.pt")
+    epoch = int(state["epoch"])
+    episodes = config.test_episodes if episodes is None else episodes
+    if episodes <= 0:
+        raise ConfigError(f"--episodes must be positive, got {episodes}")
+    seed = config.seed if seed is None else seed
+
+    torch.set_num_threads(config.threads)
+    env, spec = make_hac_env(config, render_mode="rgb_array" if video else None)
+    rng = np.random.default_rng(seed)
+    hierarchy = build_hierarchy(config, spec, resolve_device(config.device), rng)
+    try:
+        for level, level_state in zip(hierarchy.levels, state["levels"], strict=True):
+            level.load_state_dict(level_state, policy_only=True)
+    except (KeyError, ValueError, RuntimeError) as e:
+        raise checkpoint.CheckpointError(
+            f"checkpoint {which}.pt in {run_dir} does not fit its config ({str(e).splitlines()[0][:160]})"
+        ) from None
+
+    frames: list[np.ndarray] = []
+    base = env.unwrapped
+
+    def record() -> None:
+        if hasattr(base, "subgoals"):
+            base.subgoals = [np.array(g) for g in hierarchy.goals[:-1]]
+        frames.append(env.render())
+
+    successes = []
+    for j in range(episodes):
+        obs, _ = env.reset(seed=test_seed(seed, epoch) if j == 0 else None)
+        if video:
+            hierarchy.goals = [np.asarray(obs["desired_goal"])]  # markers before the first action
+            record()
+        result = hierarchy.run_episode(env, obs, train=False, on_step=record if video else None)
+        successes.append(result.success)
+    env.close()
+
+    written = None
+    if video:
+        written = write_video(frames, Path(video), fps)
+    recorded = float("nan")
+    if "test_success" in state:
+        recorded = float(state["test_success"])
+    elif state.get("history"):
+        recorded = float(state["history"][-1]["test/success"])
+    return EvalResult(float(np.mean(successes)), episodes, epoch, recorded, written)
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: int) -> Path:
+    """Frames to .mp4 (ffmpeg, bundled by imageio-ffmpeg) or .gif."""
+    import imageio.v2 as imageio
+
+    if path.suffix.lower() not in (".mp4", ".gif"):
+        raise ConfigError(f"--video must end in .mp4 or .gif, got {path.name}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.suffix.lower() == ".gif":
+            imageio.mimsave(path, frames, duration=1000 / fps, loop=0)
+        else:
+            with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=1) as writer:
+                for frame in frames:
+                    writer.append_data(frame)
+    except OSError as e:
+        raise ConfigError(f"cannot write video {path}: {e.strerror or e}") from None
+    return path

@@ -1,0 +1,75 @@
+"""Learning curves over seeds (mean +- std per configuration), in the style of the paper's figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: files only
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from chac.results import Run  # noqa: E402
+
+
+def curve(runs: list[Run], metric: str, x: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x values, mean and std over runs of ``metric``.
+
+    By epochs: a run that stopped early keeps its last value for the remaining epochs (its policy
+    had converged). By env steps: each run is interpolated onto a common grid of steps.
+    """
+    if x == "epochs":
+        length = max(len(r.rows) for r in runs)
+        ys = np.array([_pad(r.column(metric), length) for r in runs])
+        xs = np.arange(1, length + 1, dtype=np.float64)
+    elif x == "steps":
+        steps = [np.asarray(r.column("env_steps")) for r in runs]
+        xs = np.linspace(0.0, max(s[-1] for s in steps), 100)
+        ys = np.array(
+            [np.interp(xs, s, r.column(metric), left=np.nan) for s, r in zip(steps, runs, strict=True)]
+        )
+    else:
+        raise ValueError(f"x must be 'epochs' or 'steps', not {x!r}")
+    with np.errstate(all="ignore"):
+        mean = np.nanmean(ys, axis=0) if ys.size else ys
+        std = np.nanstd(ys, axis=0) if ys.size else ys
+    return xs, mean, std
+
+
+def _pad(values: list[float], length: int) -> list[float]:
+    return values + [values[-1]] * (length - len(values))
+
+
+def plot_curves(
+    groups: dict[str, list[Run]],
+    metric: str = "test/success",
+    x: str = "epochs",
+    title: str | None = None,
+) -> Figure:
+    """One line per configuration (mean over its seeds) with a +-std band."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    for label, runs in groups.items():
+        xs, mean, std = curve(runs, metric, x)
+        (line,) = ax.plot(xs, mean, label=f"{label} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
+        ax.fill_between(xs, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set_xlabel("epoch" if x == "epochs" else "env steps")
+    ax.set_ylabel(metric.replace("test/success", "test success rate"))
+    if metric.endswith("success"):
+        ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small")
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def save(fig: Figure, out: str | Path) -> Path:
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out

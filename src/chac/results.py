@@ -1,0 +1,91 @@
+"""Finding finished or running runs on disk and grouping them by configuration (for plot/report)."""
+
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from chac.config import ConfigError
+
+IGNORED_KEYS = {"seed", "run_dir", "runs_dir", "quiet", "device", "threads", "exp_name", "epochs"}
+"""Config keys that do not make a configuration different (seeds are averaged over)."""
+
+
+@dataclass
+class Run:
+    path: Path
+    config: dict[str, Any]
+    rows: list[dict[str, float]]
+
+    def column(self, name: str) -> list[float]:
+        return [row.get(name, math.nan) for row in self.rows]
+
+
+def read_progress(path: Path) -> list[dict[str, float]]:
+    with open(path, newline="", encoding="utf-8") as f:
+        return [
+            {k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
+
+
+def load_run(run_dir: Path) -> Run:
+    try:
+        config = tomllib.loads((run_dir / "config.toml").read_text(encoding="utf-8")).get("train", {})
+    except (OSError, tomllib.TOMLDecodeError):
+        config = {}
+    return Run(run_dir, config, read_progress(run_dir / "progress.csv"))
+
+
+def find_runs(paths: list[str | Path]) -> list[Run]:
+    """Every run directory (one holding progress.csv) given or found below the given paths."""
+    runs: list[Run] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise ConfigError(f"no such run or sweep directory: {p}")
+        found = [p] if (p / "progress.csv").is_file() else sorted(
+            f.parent for f in p.rglob("progress.csv")
+        )
+        if not found:
+            raise ConfigError(f"no runs (progress.csv) in {p}")
+        runs += [load_run(d) for d in found]
+    runs = [r for r in runs if r.rows]
+    if not runs:
+        raise ConfigError("the runs have no finished epoch yet")
+    return runs
+
+
+def group_runs(runs: list[Run], by: str | None = None) -> dict[str, list[Run]]:
+    """Runs grouped by configuration, with a label that names what differs (e.g. 'eta=0.5').
+
+    ``by`` names one config key to group on; by default every key that differs between runs
+    (seeds and bookkeeping keys aside) is part of the label.
+    """
+    if by is not None:
+        keys = [by]
+        if any(by not in r.config for r in runs):
+            raise ConfigError(f"--group-by {by!r}: not a setting of every run")
+    else:
+        all_keys = sorted({k for r in runs for k in r.config} - IGNORED_KEYS)
+        keys = [k for k in all_keys if len({repr(r.config.get(k)) for r in runs}) > 1]
+    groups: dict[str, list[Run]] = defaultdict(list)
+    for r in runs:
+        if keys:
+            label = ", ".join(f"{k}={_fmt(r.config.get(k))}" for k in keys)
+        else:
+            label = str(r.config.get("env", r.path.name))
+        groups[label].append(r)
+    return dict(sorted(groups.items()))
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, list):
+        return ",".join(map(str, value))
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)

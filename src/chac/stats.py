@@ -1,0 +1,57 @@
+"""Aggregate statistics over runs: interquartile mean and percentile-bootstrap confidence intervals.
+
+These follow rliable's definitions (Agarwal et al., 2021): the IQM is the mean of the middle 50%
+of the values (scipy.stats.trim_mean with proportion 0.25: int(0.25 n) values cut from each end),
+and the confidence interval is a percentile bootstrap over runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def iqm(values: Sequence[float] | np.ndarray) -> float:
+    """Interquartile mean: the mean after cutting int(0.25 n) values from each end."""
+    x = np.sort(np.asarray(values, dtype=np.float64).ravel())
+    if x.size == 0:
+        raise ValueError("iqm of no values")
+    cut = int(0.25 * x.size)
+    return float(x[cut : x.size - cut].mean())
+
+
+def bootstrap_ci(
+    values: Sequence[float] | np.ndarray,
+    statistic: Callable[[np.ndarray], float] = iqm,
+    confidence: float = 0.95,
+    resamples: int = 2000,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of ``statistic``: resample the runs with replacement."""
+    x = np.asarray(values, dtype=np.float64).ravel()
+    if x.size == 0:
+        raise ValueError("bootstrap of no values")
+    rng = np.random.default_rng(seed)
+    samples = x[rng.integers(0, x.size, size=(resamples, x.size))]
+    estimates = np.array([statistic(s) for s in samples])
+    alpha = (1.0 - confidence) / 2.0
+    low, high = np.quantile(estimates, [alpha, 1.0 - alpha])
+    return float(low), float(high)
+
+
+@dataclass
+class Summary:
+    n: int
+    mean: float
+    std: float
+    iqm: float
+    ci_low: float
+    ci_high: float
+
+
+def summarise(values: Sequence[float], seed: int = 0) -> Summary:
+    x = np.asarray(values, dtype=np.float64)
+    low, high = bootstrap_ci(x, seed=seed)
+    return Summary(int(x.size), float(x.mean()), float(x.std()), iqm(x), low, high)

@@ -1,0 +1,176 @@
+"""Sweeps: a grid of seeds x eta (x anything else), run one training per core here or on Ray.
+
+Every run of a sweep lives in ``SWEEP_DIR/{env}__{exp}__{seed}`` (no time stamp, so that running
+the same sweep again finds it): finished runs are skipped, interrupted ones resumed from their latest
+checkpoint, runs that never finished an epoch started afresh.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import multiprocessing
+import shutil
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from chac import checkpoint
+from chac.config import ConfigError, TrainConfig, resolve
+from chac.trainer import FINISHED, Trainer
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'0-6' or '0,2,5' or '3' (ranges inclusive)."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                first, last = part.split("-", 1)
+                lo, hi = int(first), int(last)
+                if hi < lo:
+                    raise ValueError
+                seeds += list(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise ConfigError(f"--seeds must look like 0-6 or 0,2,5, got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise ConfigError(f"--seeds must be non-negative integers, got {text!r}")
+    return sorted(set(seeds))
+
+
+def parse_etas(text: str) -> list[float]:
+    try:
+        etas = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError(f"--eta must be a comma-separated list of numbers, got {text!r}") from None
+    if not etas:
+        raise ConfigError("--eta needs at least one value")
+    for eta in etas:
+        if not 0.0 <= eta <= 1.0:
+            raise ConfigError(f"--eta values must lie in [0, 1], got {eta:g}")
+    return etas
+
+
+def plan(
+    sweep_dir: Path,
+    etas: list[float],
+    seeds: list[int],
+    file_values: dict[str, Any],
+    cli_values: dict[str, Any],
+) -> list[TrainConfig]:
+    """One config per (eta, seed), each with its run directory inside ``sweep_dir``."""
+    configs = []
+    for eta in etas:
+        for seed in seeds:
+            config, _ = resolve(file_values, {**cli_values, "eta": eta, "seed": seed})
+            name = f"{config.env.replace('/', '-')}__{config.experiment()}__{seed}"
+            configs.append(
+                dataclasses.replace(config, run_dir=str(sweep_dir / name), quiet=True, threads=1)
+            )
+    return configs
+
+
+def status(config: TrainConfig) -> str:
+    """'finished', 'interrupted' (resumable) or 'new'."""
+    run_dir = Path(config.run_dir)
+    marker = run_dir / FINISHED
+    if marker.is_file():
+        try:
+            done = json.loads(marker.read_text(encoding="utf-8"))
+            if done.get("early_stop") or int(done.get("epochs", 0)) >= config.epochs:
+                return "finished"
+        except (OSError, ValueError):
+            pass
+    if (checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST).is_file():
+        return "interrupted"
+    return "new"
+
+
+def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
+    """Run, resume or skip one training of a sweep (in a worker process; output to train.log)."""
+    config = dataclasses.replace(TrainConfig(), **{
+        k: tuple(v) if isinstance(v, list) else v for k, v in config_values.items()
+    })
+    run_dir = Path(config.run_dir)
+    state = status(config)
+    if state == "finished":
+        done = json.loads((run_dir / FINISHED).read_text(encoding="utf-8"))
+        return {"run_dir": str(run_dir), "status": "skipped", "test_success": done["test_success"]}
+    if state == "new" and run_dir.exists():
+        shutil.rmtree(run_dir)  # nothing of it finished an epoch: start again cleanly
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / "train.log", "a", encoding="utf-8") as log, contextlib.redirect_stdout(log):
+        resuming = state == "interrupted"
+        trainer = Trainer.resume(run_dir, epochs=config.epochs) if resuming else Trainer(config)
+        history = trainer.train()
+    last = history[-1]["test/success"] if history else float("nan")
+    return {"run_dir": str(run_dir), "status": "resumed" if state == "interrupted" else "ran",
+            "test_success": last}
+
+
+def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
+    """Each run in its own process, ``workers`` at a time."""
+    results = []
+    ctx = multiprocessing.get_context("spawn")  # a clean interpreter per worker (torch, MuJoCo)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = {pool.submit(run_one, c.to_dict()): c for c in configs}
+        with tqdm(total=len(futures), desc="runs", unit="run", disable=not sys.stderr.isatty()) as bar:
+            for future in as_completed(futures):
+                result = future.result()
+                results.append(result)
+                bar.update()
+                _report_line(result)
+    return sorted(results, key=lambda r: r["run_dir"])
+
+
+def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> list[dict[str, Any]]:
+    """The same grid through Ray Tune (one CPU per run), on a cluster or on local Ray."""
+    try:
+        import ray
+        from ray import tune
+    except ImportError:
+        raise ConfigError("--backend ray needs Ray: pip install 'chac[ray]'") from None
+    init_args: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+    if address:
+        init_args["address"] = address
+    else:
+        init_args["num_cpus"] = workers
+    try:
+        ray.init(**init_args)
+    except (ConnectionError, RuntimeError, ValueError) as e:
+        raise ConfigError(f"cannot start or reach Ray at {address or 'local'}: {e}") from None
+    try:
+        sweep_dir = Path(configs[0].run_dir).parent.resolve()
+
+        def trainable(params: dict[str, Any]) -> None:
+            tune.report(run_one(params["config"]))
+
+        tuner = tune.Tuner(
+            tune.with_resources(trainable, {"cpu": 1}),
+            param_space={"config": tune.grid_search([c.to_dict() for c in configs])},
+            run_config=tune.RunConfig(name="ray", storage_path=str(sweep_dir / "ray_results"),
+                                      verbose=0),
+        )
+        grid = tuner.fit()
+        results = []
+        for result in grid:
+            if result.error:
+                raise ConfigError(f"a Ray trial failed: {str(result.error).splitlines()[0]}")
+            metrics = {k: result.metrics[k] for k in ("run_dir", "status", "test_success")}
+            results.append(metrics)
+            _report_line(metrics)
+    finally:
+        ray.shutdown()
+    return sorted(results, key=lambda r: r["run_dir"])
+
+
+def _report_line(result: dict[str, Any]) -> None:
+    print(f"{result['status']:>8}  {Path(result['run_dir']).name}  "
+          f"test success {result['test_success']:.2f}", flush=True)
