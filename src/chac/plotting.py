@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -33,7 +34,8 @@ def curve(runs: list[Run], metric: str, x: str) -> tuple[np.ndarray, np.ndarray,
         )
     else:
         raise ValueError(f"x must be 'epochs' or 'steps', not {x!r}")
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():  # before a run's first epoch there is nothing to average
+        warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(ys, axis=0) if ys.size else ys
         std = np.nanstd(ys, axis=0) if ys.size else ys
     return xs, mean, std

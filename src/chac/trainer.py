@@ -355,7 +355,8 @@ class Trainer:
                     row[f"level{i}/{m}"] = max(values) if values else float("nan")
                 else:
                     row[f"level{i}/{m}"] = _mean(values)
-        return row
+        # Plain Python numbers: checkpoints are read with weights_only, which refuses numpy scalars.
+        return {k: (int(v) if k in ("epoch", "episodes", "env_steps") else float(v)) for k, v in row.items()}
 
     def run_epoch(self, epoch: int) -> dict[str, float]:
         """One epoch of training and test episodes; returns its metrics row."""

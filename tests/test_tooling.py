@@ -1,0 +1,217 @@
+"""Checkpoints, exact resume, TensorBoard, eval, plot, report."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from chac import checkpoint
+from chac.cli import main
+from chac.config import TrainConfig
+from chac.evaluate import evaluate
+from chac.plotting import plot_curves
+from chac.results import find_runs, group_runs
+from chac.stats import bootstrap_ci, iqm, summarise
+from chac.trainer import Trainer, progress_bar
+
+TINY = TrainConfig(epochs=3, time_scales=(5, 5), train_episodes=4, test_episodes=3,
+                   pretrain_episodes=1, min_buffer=10, updates=3, batch_size=32,
+                   forward_model_hidden=(16,), hidden=(16, 16), eta=0.5, quiet=True)
+
+
+def without_wall_time(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("eta", [0.5, 1.0])
+def test_resumed_run_gives_the_same_rows_as_an_uninterrupted_one(tmp_path, eta):
+    whole = dataclasses.replace(TINY, eta=eta, epochs=4, run_dir=str(tmp_path / "whole"))
+    Trainer(whole).train()
+    part = dataclasses.replace(whole, epochs=2, run_dir=str(tmp_path / "part"))
+    Trainer(part).train()
+    Trainer.resume(tmp_path / "part", epochs=4).train()
+    a, b = without_wall_time(tmp_path / "whole/progress.csv"), without_wall_time(tmp_path / "part/progress.csv")
+    assert len(a) == 4 and a == b
+
+
+def test_rows_written_after_the_last_checkpoint_are_replaced_not_duplicated(tmp_path):
+    run = tmp_path / "run"
+    Trainer(dataclasses.replace(TINY, epochs=2, run_dir=str(run))).train()
+    with open(run / "progress.csv", "a") as f:  # as if killed after a row but before its checkpoint
+        f.write("3,12,100,1.0,0,0\n")
+    Trainer.resume(run, epochs=3).train()
+    epochs = [row["epoch"] for row in without_wall_time(run / "progress.csv")]
+    assert epochs == ["1", "2", "3"]
+
+
+def test_checkpoints_hold_what_resume_needs(tmp_path):
+    run = tmp_path / "run"
+    trainer = Trainer(dataclasses.replace(TINY, run_dir=str(run)))
+    trainer.train()
+    state = checkpoint.load(run / "checkpoints" / "latest.pt")
+    assert state["epoch"] == 3 and state["episodes"] == 12 and len(state["history"]) == 3
+    level = state["levels"][0]
+    for key in ("actor", "critic", "forward_model", "actor_optim", "critic_optim",
+                "forward_model_optim", "buffer", "curiosity_history"):
+        assert key in level
+    assert level["buffer"]["size"] == len(trainer.hierarchy.levels[0].buffer)
+    assert set(state["rng"]) == {"numpy", "torch", "python", "env", "first_reset"}
+    best = checkpoint.load(run / "checkpoints" / "best.pt")
+    assert "buffer" not in best["levels"][0]
+    assert best["test_success"] == max(r["test/success"] for r in state["history"])
+
+
+def test_a_checkpoint_write_that_fails_half_way_keeps_the_good_one(tmp_path, monkeypatch):
+    path = tmp_path / "latest.pt"
+    checkpoint.save_atomic({"format_version": 1, "value": torch.arange(3)}, path)
+    good = path.read_bytes()
+
+    def half_write(obj, f):
+        f.write(b"\x80\x02partial")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", half_write)
+    with pytest.raises(checkpoint.CheckpointError, match="No space left on device"):
+        checkpoint.save_atomic({"format_version": 1, "value": torch.arange(5)}, path)
+    assert path.read_bytes() == good
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+    monkeypatch.undo()
+    assert torch.equal(checkpoint.load(path)["value"], torch.arange(3))
+
+
+def test_bad_checkpoints_get_one_clear_line(tmp_path):
+    truncated = tmp_path / "t.pt"
+    checkpoint.save_atomic({"format_version": 1, "x": torch.zeros(1000)}, truncated)
+    truncated.write_bytes(truncated.read_bytes()[:500])
+    with pytest.raises(checkpoint.CheckpointError, match="corrupt or truncated"):
+        checkpoint.load(truncated)
+    newer = tmp_path / "n.pt"
+    checkpoint.save_atomic({"format_version": 99}, newer)
+    with pytest.raises(checkpoint.CheckpointError, match="newer than this chac"):
+        checkpoint.load(newer)
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
+        checkpoint.load(tmp_path / "missing.pt")
+
+
+def test_run_directory_records_version_commit_and_tensorboard_scalars(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = tmp_path / "run"
+    Trainer(dataclasses.replace(TINY, run_dir=str(run))).train()
+    saved = tomllib.loads((run / "config.toml").read_text())
+    assert saved["chac_version"] and saved["git_commit"]
+    events = EventAccumulator(str(run))
+    events.Reload()
+    rows = without_wall_time(run / "progress.csv")
+    for tag in ("test/success", "level0/critic_loss", "level1/curiosity_mean", "env_steps"):
+        values = [e.value for e in events.Scalars(tag)]
+        assert values == pytest.approx([float(r[tag]) for r in rows], rel=1e-6)
+
+
+def test_eval_reproduces_the_recorded_test_success(tmp_path):
+    from chac.config import resolve
+
+    config, _ = resolve({}, {"seed": 0})  # the point task's preset: learns a little in 2 epochs
+    config = dataclasses.replace(config, epochs=2, quiet=True, run_dir=str(tmp_path / "run"))
+    history = Trainer(config).train()
+    for which in ("best", "latest"):
+        result = evaluate(tmp_path / "run", which=which)
+        assert result.success_rate == result.recorded_test_success
+    assert 0 < max(r["test/success"] for r in history)  # a non-trivial number was reproduced
+
+
+def test_eval_writes_a_video(tmp_path):
+    import imageio.v2 as imageio
+
+    Trainer(dataclasses.replace(TINY, epochs=1, run_dir=str(tmp_path / "run"))).train()
+    result = evaluate(tmp_path / "run", episodes=1, video=tmp_path / "out.gif")
+    frames = imageio.mimread(result.video)
+    assert len(frames) >= 2 and frames[0].shape == (256, 256, 3)
+    colours = {tuple(c) for c in np.asarray(frames[1])[..., :3].reshape(-1, 3)}
+    assert (220, 40, 40) in colours and (40, 110, 220) in colours  # goal and level-0 subgoal
+
+
+def test_progress_bar_falls_back_when_not_a_terminal():
+    with progress_bar(5, "x") as bar:
+        assert type(bar).__name__ == "_NoBar"
+
+
+# --- plot and report ---------------------------------------------------------------------------
+def fake_run(root: Path, name: str, eta: float, seed: int, success: list[float]) -> Path:
+    run = root / name
+    run.mkdir(parents=True)
+    (run / "config.toml").write_text(
+        f'chac_version = "0"\n[train]\nenv = "E"\neta = {eta}\nseed = {seed}\nepochs = 9\n'
+    )
+    with open(run / "progress.csv", "w") as f:
+        f.write("epoch,episodes,env_steps,wall_time,train/success,test/success\n")
+        for i, s in enumerate(success, 1):
+            f.write(f"{i},{i * 10},{i * 100},{i},0,{s}\n")
+    return run
+
+
+def test_plot_draws_the_mean_and_std_over_seeds_per_configuration(tmp_path):
+    fake_run(tmp_path, "a0", 1.0, 0, [0.0, 0.2, 0.4])
+    fake_run(tmp_path, "a1", 1.0, 1, [0.2, 0.4, 0.8])
+    fake_run(tmp_path, "b0", 0.5, 0, [0.5, 1.0])  # stopped early: keeps its last value
+    fake_run(tmp_path, "b1", 0.5, 1, [0.3, 0.5, 0.7])
+    groups = group_runs(find_runs([tmp_path]))
+    assert list(groups) == ["eta=0.5", "eta=1"]
+    fig = plot_curves(groups)
+    ax = fig.axes[0]
+    lines = {line.get_label(): line for line in ax.lines}
+    hac = lines["eta=1 (2 seeds)"]
+    np.testing.assert_allclose(hac.get_xdata(), [1, 2, 3])
+    np.testing.assert_allclose(hac.get_ydata(), [0.1, 0.3, 0.6])
+    np.testing.assert_allclose(lines["eta=0.5 (2 seeds)"].get_ydata(), [0.4, 0.75, 0.85])
+    band = ax.collections[1].get_paths()[0].vertices  # the eta=1 band: mean +- std (0.2 at the end)
+    assert band[:, 1].max() == pytest.approx(0.8) and band[:, 1].min() == pytest.approx(0.0)
+    steps = plot_curves(groups, x="steps").axes[0].lines[1]
+    assert steps.get_xdata()[-1] == 300
+    out = tmp_path / "fig.png"
+    assert main(["plot", str(tmp_path), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_iqm_and_bootstrap_by_hand():
+    assert iqm([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]) == pytest.approx(0.45)  # mean of 0.3..0.6
+    assert iqm([0.0, 1.0, 0.5, 0.25, 0.75, 0.9, 0.1]) == pytest.approx((0.1 + 0.25 + 0.5 + 0.75 + 0.9) / 5)
+    assert iqm([0.3, 0.9]) == pytest.approx(0.6)  # int(0.5) = 0 cut from each end
+    assert bootstrap_ci([0.4, 0.4, 0.4]) == pytest.approx((0.4, 0.4))
+    # Two runs: a resample is (a,a), (a,b), (b,a) or (b,b), so the IQM takes the values a, mean, b.
+    low, high = bootstrap_ci([0.0, 1.0], resamples=4000)
+    assert (low, high) == (0.0, 1.0)
+    s = summarise([0.0, 0.5, 1.0, 1.0])
+    assert (s.n, s.mean, s.iqm) == (4, pytest.approx(0.625), pytest.approx(0.75))
+    assert s.std == pytest.approx(math.sqrt(((0.625) ** 2 + 0.125**2 + 2 * 0.375**2) / 4))
+    assert s.ci_low <= s.iqm <= s.ci_high
+
+
+def test_report_prints_final_success_per_configuration(tmp_path, capsys):
+    for seed, final in enumerate([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]):
+        fake_run(tmp_path, f"h{seed}", 1.0, seed, [0.0, final])
+    fake_run(tmp_path, "c0", 0.5, 0, [0.9])
+    assert main(["report", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    hac = next(line for line in out if line.startswith("eta=1"))
+    fields = hac.split()
+    assert fields[1] == "8" and fields[2] == "0.450" and fields[4] == "0.450"  # runs, mean, IQM
+    assert next(line for line in out if line.startswith("eta=0.5")).split()[1:5] == [
+        "1", "0.900", "0.000", "0.900"]
+
+
+def test_plot_and_report_errors_are_one_line(tmp_path):
+    for args in (["plot", str(tmp_path / "none"), "--out", "x.png"], ["report", str(tmp_path)]):
+        result = subprocess.run([sys.executable, "-m", "chac.cli", *args], capture_output=True,
+                                text=True, timeout=60)
+        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
