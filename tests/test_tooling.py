@@ -23,9 +23,20 @@ from chac.results import find_runs, group_runs
 from chac.stats import bootstrap_ci, iqm, summarise
 from chac.trainer import Trainer, progress_bar
 
-TINY = TrainConfig(epochs=3, time_scales=(5, 5), train_episodes=4, test_episodes=3,
-                   pretrain_episodes=1, min_buffer=10, updates=3, batch_size=32,
-                   forward_model_hidden=(16,), hidden=(16, 16), eta=0.5, quiet=True)
+TINY = TrainConfig(
+    epochs=3,
+    time_scales=(5, 5),
+    train_episodes=4,
+    test_episodes=3,
+    pretrain_episodes=1,
+    min_buffer=10,
+    updates=3,
+    batch_size=32,
+    forward_model_hidden=(16,),
+    hidden=(16, 16),
+    eta=0.5,
+    quiet=True,
+)
 
 
 def without_wall_time(path: Path) -> list[dict[str, str]]:
@@ -40,7 +51,10 @@ def test_resumed_run_gives_the_same_rows_as_an_uninterrupted_one(tmp_path, eta):
     part = dataclasses.replace(whole, epochs=2, run_dir=str(tmp_path / "part"))
     Trainer(part).train()
     Trainer.resume(tmp_path / "part", epochs=4).train()
-    a, b = without_wall_time(tmp_path / "whole/progress.csv"), without_wall_time(tmp_path / "part/progress.csv")
+    a, b = (
+        without_wall_time(tmp_path / "whole/progress.csv"),
+        without_wall_time(tmp_path / "part/progress.csv"),
+    )
     assert len(a) == 4 and a == b
 
 
@@ -61,8 +75,16 @@ def test_checkpoints_hold_what_resume_needs(tmp_path):
     state = checkpoint.load(run / "checkpoints" / "latest.pt")
     assert state["epoch"] == 3 and state["episodes"] == 12 and len(state["history"]) == 3
     level = state["levels"][0]
-    for key in ("actor", "critic", "forward_model", "actor_optim", "critic_optim",
-                "forward_model_optim", "buffer", "curiosity_history"):
+    for key in (
+        "actor",
+        "critic",
+        "forward_model",
+        "actor_optim",
+        "critic_optim",
+        "forward_model_optim",
+        "buffer",
+        "curiosity_history",
+    ):
         assert key in level
     assert level["buffer"]["size"] == len(trainer.hierarchy.levels[0].buffer)
     assert set(state["rng"]) == {"numpy", "torch", "python", "env", "first_reset"}
@@ -127,7 +149,7 @@ def test_eval_reproduces_the_recorded_test_success(tmp_path):
     for which in ("best", "latest"):
         result = evaluate(tmp_path / "run", which=which)
         assert result.success_rate == result.recorded_test_success
-    assert 0 < max(r["test/success"] for r in history)  # a non-trivial number was reproduced
+    assert max(r["test/success"] for r in history) > 0  # a non-trivial number was reproduced
 
 
 def test_eval_writes_a_video(tmp_path):
@@ -207,11 +229,16 @@ def test_report_prints_final_success_per_configuration(tmp_path, capsys):
     fields = hac.split()
     assert fields[1] == "8" and fields[2] == "0.450" and fields[4] == "0.450"  # runs, mean, IQM
     assert next(line for line in out if line.startswith("eta=0.5")).split()[1:5] == [
-        "1", "0.900", "0.000", "0.900"]
+        "1",
+        "0.900",
+        "0.000",
+        "0.900",
+    ]
 
 
 def test_plot_and_report_errors_are_one_line(tmp_path):
     for args in (["plot", str(tmp_path / "none"), "--out", "x.png"], ["report", str(tmp_path)]):
-        result = subprocess.run([sys.executable, "-m", "chac.cli", *args], capture_output=True,
-                                text=True, timeout=60)
+        result = subprocess.run(
+            [sys.executable, "-m", "chac.cli", *args], capture_output=True, text=True, timeout=60
+        )
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1

@@ -313,10 +313,14 @@ def _sweep(args: argparse.Namespace) -> int:
         f"{states.count('interrupted')} to resume), backend {args.backend}",
         flush=True,
     )
-    if args.backend == "ray":
-        sweep.run_ray(configs, args.workers, args.ray_address)
-    else:
-        sweep.run_local(configs, args.workers)
+    todo = [c for c, s in zip(configs, states, strict=True) if s != "finished"]
+    for c, s in zip(configs, states, strict=True):
+        if s == "finished":
+            print(f" skipped  {Path(c.run_dir).name}  (finished)", flush=True)
+    if todo and args.backend == "ray":
+        sweep.run_ray(todo, args.workers, args.ray_address)
+    elif todo:
+        sweep.run_local(todo, args.workers)
     print(
         f"sweep directory: {sweep_dir} (chac plot {sweep_dir} --out curves.png; chac report {sweep_dir})",
         flush=True,

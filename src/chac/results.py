@@ -27,11 +27,19 @@ class Run:
 
 
 def read_progress(path: Path) -> list[dict[str, float]]:
-    with open(path, newline="", encoding="utf-8") as f:
-        return [
-            {k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
-            for row in csv.DictReader(f)
-        ]
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            return [
+                {k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
+                for row in csv.DictReader(f)
+            ]
+    except (OSError, ValueError, csv.Error) as e:
+        raise ConfigError(f"cannot read {path}: {e}") from None
+
+
+def is_run_dir(path: Path) -> bool:
+    """A chac run directory holds both its config.toml and its progress.csv."""
+    return (path / "progress.csv").is_file() and (path / "config.toml").is_file()
 
 
 def load_run(run_dir: Path) -> Run:
@@ -48,8 +56,10 @@ def find_runs(paths: list[str | Path]) -> list[Run]:
     for p in map(Path, paths):
         if not p.exists():
             raise ConfigError(f"no such run or sweep directory: {p}")
-        found = [p] if (p / "progress.csv").is_file() else sorted(
-            f.parent for f in p.rglob("progress.csv")
+        found = (
+            [p]
+            if is_run_dir(p)
+            else sorted(f.parent for f in p.rglob("progress.csv") if is_run_dir(f.parent))
         )
         if not found:
             raise ConfigError(f"no runs (progress.csv) in {p}")

@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import json
 import multiprocessing
+import os
 import shutil
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -66,14 +67,13 @@ def plan(
     cli_values: dict[str, Any],
 ) -> list[TrainConfig]:
     """One config per (eta, seed), each with its run directory inside ``sweep_dir``."""
+    sweep_dir = sweep_dir.resolve()  # absolute: Ray runs each trial in a working directory of its own
     configs = []
     for eta in etas:
         for seed in seeds:
             config, _ = resolve(file_values, {**cli_values, "eta": eta, "seed": seed})
             name = f"{config.env.replace('/', '-')}__{config.experiment()}__{seed}"
-            configs.append(
-                dataclasses.replace(config, run_dir=str(sweep_dir / name), quiet=True, threads=1)
-            )
+            configs.append(dataclasses.replace(config, run_dir=str(sweep_dir / name), quiet=True, threads=1))
     return configs
 
 
@@ -95,9 +95,9 @@ def status(config: TrainConfig) -> str:
 
 def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
     """Run, resume or skip one training of a sweep (in a worker process; output to train.log)."""
-    config = dataclasses.replace(TrainConfig(), **{
-        k: tuple(v) if isinstance(v, list) else v for k, v in config_values.items()
-    })
+    config = dataclasses.replace(
+        TrainConfig(), **{k: tuple(v) if isinstance(v, list) else v for k, v in config_values.items()}
+    )
     run_dir = Path(config.run_dir)
     state = status(config)
     if state == "finished":
@@ -111,8 +111,11 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
         trainer = Trainer.resume(run_dir, epochs=config.epochs) if resuming else Trainer(config)
         history = trainer.train()
     last = history[-1]["test/success"] if history else float("nan")
-    return {"run_dir": str(run_dir), "status": "resumed" if state == "interrupted" else "ran",
-            "test_success": last}
+    return {
+        "run_dir": str(run_dir),
+        "status": "resumed" if state == "interrupted" else "ran",
+        "test_success": last,
+    }
 
 
 def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
@@ -132,6 +135,7 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
 
 def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> list[dict[str, Any]]:
     """The same grid through Ray Tune (one CPU per run), on a cluster or on local Ray."""
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # the classic reporter honours verbose=0
     try:
         import ray
         from ray import tune
@@ -155,8 +159,7 @@ def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> li
         tuner = tune.Tuner(
             tune.with_resources(trainable, {"cpu": 1}),
             param_space={"config": tune.grid_search([c.to_dict() for c in configs])},
-            run_config=tune.RunConfig(name="ray", storage_path=str(sweep_dir / "ray_results"),
-                                      verbose=0),
+            run_config=tune.RunConfig(name="ray", storage_path=str(sweep_dir / "ray_results"), verbose=0),
         )
         grid = tuner.fit()
         results = []
@@ -172,5 +175,7 @@ def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> li
 
 
 def _report_line(result: dict[str, Any]) -> None:
-    print(f"{result['status']:>8}  {Path(result['run_dir']).name}  "
-          f"test success {result['test_success']:.2f}", flush=True)
+    print(
+        f"{result['status']:>8}  {Path(result['run_dir']).name}  test success {result['test_success']:.2f}",
+        flush=True,
+    )

@@ -153,7 +153,9 @@ def git_commit() -> str:
         )
         dirty = subprocess.run(
             ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=5,
+            capture_output=True,
+            text=True,
+            timeout=5,
         )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -454,8 +456,16 @@ def load_run_config(run_dir: str | Path) -> TrainConfig:
 def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) -> None:
     """One line naming the first setting in which a checkpoint differs from the run's config."""
     saved = state.get("config", {})
-    for key in ("env", "levels", "time_scales", "hidden", "forward_model_hidden", "eta",
-                "buffer_episodes", "buffer_cap"):
+    for key in (
+        "env",
+        "levels",
+        "time_scales",
+        "hidden",
+        "forward_model_hidden",
+        "eta",
+        "buffer_episodes",
+        "buffer_cap",
+    ):
         mine = config.to_dict()[key]
         if key in saved and saved[key] != mine:
             raise checkpoint.CheckpointError(
@@ -484,9 +494,7 @@ class MetricsWriter:
         self.tensorboard = SummaryWriter(log_dir=str(run_dir))
 
     def _write_csv(self, row: dict[str, float]) -> None:
-        self.csv.writerow(
-            {k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
-        )
+        self.csv.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})
 
     def write(self, row: dict[str, float]) -> None:
         self._write_csv(row)
