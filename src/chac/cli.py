@@ -16,6 +16,7 @@ from typing import Any, NoReturn
 
 from chac.checkpoint import CheckpointError
 from chac.config import FIELD_TYPES, ConfigError, TrainConfig, coerce, field_docs, load_config_file
+from chac.errors import NonFiniteError, TrainingInterrupted
 
 EXIT_USAGE = 2
 
@@ -339,6 +340,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, CheckpointError) as e:
         print(f"chac {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except TrainingInterrupted as e:
+        print(
+            f"chac {args.command}: interrupted: {e} in {e.run_dir}; continue with: "
+            f"chac train --resume {e.run_dir}",
+            file=sys.stderr,
+        )
+        return 130
+    except NonFiniteError as e:
+        print(
+            f"chac {args.command}: error: training stopped: {e}; the last good checkpoint is kept",
+            file=sys.stderr,
+        )
+        return 1
     except KeyboardInterrupt:
         print(f"chac {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from chac.envs.base import HACSpec, goal_reached
+from chac.errors import NonFiniteError
 from chac.level import Level
 from chac.transitions import (
     Attempt,
@@ -142,9 +143,12 @@ class Hierarchy:
         obs, _, terminated, truncated, _ = self._env.step(action.astype(np.float32))
         self.steps += 1
         self.episode_over = bool(terminated or truncated)
+        state = np.asarray(obs["observation"])
+        if not np.all(np.isfinite(state)):
+            raise NonFiniteError(f"the environment returned a non-finite observation at step {self.steps}")
         if self._on_step is not None:
             self._on_step()
-        return np.asarray(obs["observation"])
+        return state
 
     def _run_level(self, i: int, state: np.ndarray, under_test: bool) -> _Outcome:
         """Level i pursues ``self.goals[i]`` from ``state`` for up to H_i attempts.

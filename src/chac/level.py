@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -11,6 +12,7 @@ import torch
 
 from chac import losses
 from chac.curiosity import CuriosityNormaliser, mix_rewards
+from chac.errors import NonFiniteError
 from chac.networks import Actor, Critic, ForwardModel
 from chac.replay_buffer import ReplayBuffer
 from chac.transitions import Transition
@@ -149,6 +151,10 @@ class Level:
             else:
                 stats += [torch.zeros((), device=self.device)] * 2
             sums += torch.stack(stats)
+        if not bool(torch.isfinite(sums).all()):
+            names = ["Q", "critic loss", "actor loss", "forward-model loss", "curiosity"]
+            bad = [n for n, v in zip(names, sums.tolist(), strict=True) if not math.isfinite(v)]
+            raise NonFiniteError(f"level {self.index}: non-finite {', '.join(bad)} in its updates")
         mean = (sums / max(n_updates, 1)).tolist()
         out = {"q_mean": mean[0], "critic_loss": mean[1], "actor_loss": mean[2]}
         if self.curious:

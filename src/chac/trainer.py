@@ -17,8 +17,10 @@ import json
 import math
 import os
 import random
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -35,6 +37,7 @@ from chac import __version__, checkpoint
 from chac.config import ConfigError, TrainConfig, load_config_file
 from chac.envs import make_hac_env
 from chac.envs.base import HACSpec
+from chac.errors import TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
 
@@ -210,6 +213,9 @@ class Trainer:
         self._first_reset = True
         self.run_dir: Path | None = None
         self._resumed = False
+        self._stop_requested = False
+        self._partial: dict[str, Any] | None = None
+        """The episodes so far of an epoch interrupted by a stop request (saved in latest.pt)."""
 
     # --- episodes ----------------------------------------------------------------------------
     def _reset(self) -> dict[str, Any]:
@@ -268,6 +274,7 @@ class Trainer:
             "elapsed": self.elapsed,
             "best_test_success": self.best_test_success,
             "history": [dict(row) for row in self.history],
+            "partial_epoch": self._partial,
             "levels": [level.state_dict() for level in self.hierarchy.levels],
             "rng": {
                 "numpy": self.rng.bit_generator.state,
@@ -295,6 +302,7 @@ class Trainer:
         self.elapsed = float(state["elapsed"])
         self.best_test_success = float(state["best_test_success"])
         self.history = [dict(row) for row in state["history"]]
+        self._partial = state.get("partial_epoch")
         for level, level_state in zip(self.hierarchy.levels, state["levels"], strict=True):
             level.load_state_dict(level_state)
         rng = state["rng"]
@@ -361,17 +369,36 @@ class Trainer:
         return {k: (int(v) if k in ("epoch", "episodes", "env_steps") else float(v)) for k, v in row.items()}
 
     def run_epoch(self, epoch: int) -> dict[str, float]:
-        """One epoch of training and test episodes; returns its metrics row."""
+        """One epoch of training and test episodes; returns its metrics row.
+
+        After a stop request (SIGINT/SIGTERM) it saves a checkpoint at the next episode boundary,
+        holding the epoch's episodes so far, and raises :class:`TrainingInterrupted`; a resumed
+        run continues the epoch from there.
+        """
         c = self.config
         started = time.perf_counter()
         stats = _EpochStats()
-        with progress_bar(c.train_episodes, f"epoch {epoch}", quiet=c.quiet) as bar:
-            for _ in range(c.train_episodes):
+        if self._partial is not None and self._partial["epoch"] == epoch:
+            stats.train_success = list(self._partial["train_success"])
+            stats.updates = [list(u) for u in self._partial["updates"]]
+        self._partial = None
+        done = len(stats.train_success)
+        with progress_bar(c.train_episodes, f"epoch {epoch}", quiet=c.quiet, initial=done) as bar:
+            for episode in range(done + 1, c.train_episodes + 1):
                 result, update_stats = self.train_episode()
                 stats.train_success.append(result.success)
                 if update_stats is not None:
                     stats.updates.append(update_stats)
                 bar.update()
+                if self._stop_requested and episode < c.train_episodes:
+                    self.elapsed += time.perf_counter() - started
+                    self._partial = {
+                        "epoch": epoch,
+                        "train_success": stats.train_success,
+                        "updates": stats.updates,
+                    }
+                    self.save_checkpoints(improved=False)
+                    raise TrainingInterrupted(str(self.run_dir), epoch, episode)
         given = np.zeros(c.levels)
         reached = np.zeros(c.levels)
         for result in self.test_episodes(epoch, c.test_episodes):
@@ -381,6 +408,31 @@ class Trainer:
         stats.test_given, stats.test_reached = given, reached
         self.elapsed += time.perf_counter() - started
         return self.epoch_row(epoch, stats)
+
+    @contextlib.contextmanager
+    def _graceful_stop(self) -> Iterator[None]:
+        """The first SIGINT/SIGTERM asks for a checkpoint at the next episode boundary; a second
+        SIGINT aborts at once (the checkpoint of the last epoch stays)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+
+        def request_stop(signum: int, frame: Any) -> None:
+            if self._stop_requested and signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            self._stop_requested = True
+            print(
+                "chac: stopping after this episode to save a checkpoint (Ctrl-C again to abort without it)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
     def train(self) -> list[dict[str, float]]:
         """Run (or continue) the epochs; returns one metrics row per epoch.
@@ -396,7 +448,7 @@ class Trainer:
         if self.should_stop() or self.epoch >= c.epochs:
             self._mark_finished()
             return self.history
-        with MetricsWriter(self.run_dir, self.columns, self.history) as writer:
+        with self._graceful_stop(), MetricsWriter(self.run_dir, self.columns, self.history) as writer:
             for epoch in range(self.epoch + 1, c.epochs + 1):
                 row = self.run_epoch(epoch)
                 self.epoch = epoch
@@ -519,12 +571,12 @@ class _NoBar:
 
 
 @contextlib.contextmanager
-def progress_bar(total: int, description: str, quiet: bool = False) -> Iterator[Any]:
+def progress_bar(total: int, description: str, quiet: bool = False, initial: int = 0) -> Iterator[Any]:
     """A tqdm bar on a terminal; nothing otherwise (the per-epoch line is the plain fallback)."""
     if quiet or not sys.stderr.isatty():
         yield _NoBar()
         return
-    with tqdm(total=total, desc=description, leave=False, unit="ep") as bar:
+    with tqdm(total=total, initial=initial, desc=description, leave=False, unit="ep") as bar:
         yield bar
 
 

@@ -1,0 +1,17 @@
+"""Errors that stop training for a reason the user should see as one line."""
+
+from __future__ import annotations
+
+
+class NonFiniteError(ArithmeticError):
+    """A NaN or inf in an observation or a loss: training stops, the last good checkpoint stays."""
+
+
+class TrainingInterrupted(Exception):
+    """Training stopped on SIGINT/SIGTERM after saving a checkpoint at an episode boundary."""
+
+    def __init__(self, run_dir: str, epoch: int, episode: int):
+        super().__init__(f"checkpoint saved after episode {episode} of epoch {epoch}")
+        self.run_dir = run_dir
+        self.epoch = epoch
+        self.episode = episode

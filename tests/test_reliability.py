@@ -1,0 +1,165 @@
+"""Interrupts and non-finite numbers: the run stops cleanly and nothing is lost."""
+
+from __future__ import annotations
+
+import csv
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from chac import checkpoint, losses
+from chac.cli import main
+from chac.envs.point_four_rooms import PointFourRoomsEnv
+
+TINY = [
+    "--train-episodes",
+    "8",
+    "--test-episodes",
+    "2",
+    "--pretrain-episodes",
+    "1",
+    "--min-buffer",
+    "10",
+    "--updates",
+    "2",
+    "--batch-size",
+    "16",
+    "--time-scales",
+    "5,5",
+    "--hidden",
+    "16,16",
+    "--forward-model-hidden",
+    "16",
+]
+
+
+def rows(run: Path) -> list[dict[str, str]]:
+    with open(run / "progress.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(f)]
+
+
+def test_ctrl_c_saves_a_checkpoint_and_resume_continues_exactly(tmp_path):
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main(["train", "--run-dir", str(whole), "--epochs", "4", "--quiet", *TINY]) == 0
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "4", *TINY],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 120
+    while not (cut / "checkpoints" / "latest.pt").exists():  # epoch 1 finished: now mid-run
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert f"chac train --resume {cut}" in err and "Traceback" not in err
+    assert main(["train", "--resume", str(cut), "--quiet"]) == 0
+    assert rows(cut) == rows(whole)
+
+
+def test_sigterm_is_handled_like_ctrl_c(tmp_path):
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "50", *TINY],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 120
+    while not (cut / "progress.csv").exists():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "--resume" in err
+    state = checkpoint.load(cut / "checkpoints" / "latest.pt")
+    assert state["partial_epoch"] is not None or state["epoch"] >= 1
+
+
+class NaNAfterSteps(PointFourRoomsEnv):
+    """Returns a NaN observation from its 300th step on."""
+
+    steps = 0
+
+    def step(self, action):
+        obs, r, term, trunc, info = super().step(action)
+        NaNAfterSteps.steps += 1
+        if NaNAfterSteps.steps >= 300:
+            obs["observation"] = np.full(2, np.nan)
+        return obs, r, term, trunc, info
+
+
+def test_a_nan_observation_stops_training_and_keeps_the_last_checkpoint(tmp_path, capsys):
+    if "chac-test/NaNPoint-v0" not in gym.registry:
+        gym.register("chac-test/NaNPoint-v0", entry_point=NaNAfterSteps)
+    NaNAfterSteps.steps = 0
+    run = tmp_path / "run"
+    code = main(
+        ["train", "--env", "chac-test/NaNPoint-v0", "--run-dir", str(run), "--epochs", "50", "--quiet", *TINY]
+    )
+    assert code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "non-finite observation" in err[0]
+    state = checkpoint.load(run / "checkpoints" / "latest.pt")  # the last good epoch, intact
+    assert state["epoch"] >= 1 and len(rows(run)) == state["epoch"]
+
+
+def test_a_nan_loss_stops_training(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(losses, "critic_loss", lambda q, target: (q * torch.tensor(float("nan"))).mean())
+    code = main(["train", "--run-dir", str(tmp_path / "run"), "--epochs", "2", "--quiet", *TINY])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "non-finite" in err and "critic loss" in err and "Traceback" not in err
+
+
+def test_an_unwritable_run_directory_is_a_clear_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(blocker / "run"), *TINY],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2 and "cannot write run directory" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage"])
+def test_resume_from_a_damaged_checkpoint_is_one_line(tmp_path, damage):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 0
+    latest = run / "checkpoints" / "latest.pt"
+    data = latest.read_bytes()
+    latest.write_bytes(data[: len(data) // 2] if damage == "truncate" else b"garbage" * 100)
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--resume", str(run)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2 and "corrupt or truncated" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_resume_with_a_changed_config_names_the_difference(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 0
+    config = run / "config.toml"
+    config.write_text(config.read_text().replace("hidden = [\n    16,\n    16,\n]", "hidden = [\n    32,\n]"))
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--resume", str(run)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2 and "hidden" in result.stderr, result.stderr
