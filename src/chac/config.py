@@ -21,6 +21,10 @@ class ConfigError(ValueError):
     """A bad option value or config file; the CLI prints it as one line and exits with status 2."""
 
 
+class Floats(tuple):
+    """The default of a field that holds a list of numbers (plain tuple fields hold integers)."""
+
+
 @dataclass
 class TrainConfig:
     """Everything that defines a training run."""
@@ -92,6 +96,16 @@ class TrainConfig:
     quiet: bool = False
     """Print no per-epoch lines."""
 
+    # --- adapter for other goal envs ---
+    subgoal_low: tuple[float, ...] = Floats()
+    """Adapter (goal envs chac did not write): subgoal lower bounds; empty: finite achieved_goal bounds."""
+    subgoal_high: tuple[float, ...] = Floats()
+    """Adapter: subgoal upper bounds, one per achieved-goal dimension (given with --subgoal-low)."""
+    goal_threshold: tuple[float, ...] = Floats()
+    """Adapter: end-goal threshold, one value or one per dimension; empty: distance_threshold/sqrt(n)."""
+    subgoal_threshold: tuple[float, ...] = Floats()
+    """Adapter: subgoal threshold, one value or one per dimension; empty: the end-goal threshold."""
+
     # --- derived values --------------------------------------------------------------------
     def experiment(self) -> str:
         if self.exp_name:
@@ -146,9 +160,29 @@ class TrainConfig:
         for name in ("action_noise", "subgoal_noise"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"--{_flag(name)} must not be negative, got {getattr(self, name)}")
+        # --- adapter for other goal envs ---
+        for name in ADAPTER_FIELDS:
+            if not all(math.isfinite(v) for v in getattr(self, name)):
+                raise ConfigError(f"--{_flag(name)} must be finite numbers, got {getattr(self, name)}")
+        for name in ("goal_threshold", "subgoal_threshold"):
+            if any(v <= 0 for v in getattr(self, name)):
+                raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
+        if bool(self.subgoal_low) != bool(self.subgoal_high):
+            raise ConfigError("--subgoal-low and --subgoal-high must be given together")
+        if len(self.subgoal_low) != len(self.subgoal_high):
+            raise ConfigError(
+                f"--subgoal-low and --subgoal-high need the same number of values, got "
+                f"{len(self.subgoal_low)} and {len(self.subgoal_high)}"
+            )
+        if any(lo >= hi for lo, hi in zip(self.subgoal_low, self.subgoal_high, strict=True)):
+            raise ConfigError("--subgoal-high must exceed --subgoal-low in every dimension")
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+
+ADAPTER_FIELDS = ("subgoal_low", "subgoal_high", "goal_threshold", "subgoal_threshold")
+"""The options of the adapter for goal envs chac did not write (chac.envs.adapter)."""
 
 
 def _plain(value: Any) -> Any:
@@ -177,10 +211,14 @@ def field_docs() -> dict[str, str]:
 
 
 FIELD_TYPES: dict[str, type] = {}
-"""Each field's scalar type (int, float, str, bool) or tuple for the integer lists."""
+"""Each field's scalar type (int, float, str, bool), tuple for the integer lists, Floats for the
+lists of numbers."""
 for _f in fields(TrainConfig):
     _default = _f.default
-    FIELD_TYPES[_f.name] = tuple if isinstance(_default, tuple) else type(_default)
+    if isinstance(_default, Floats):
+        FIELD_TYPES[_f.name] = Floats
+    else:
+        FIELD_TYPES[_f.name] = tuple if isinstance(_default, tuple) else type(_default)
 
 
 def coerce(name: str, value: Any, source: str) -> Any:
@@ -188,6 +226,18 @@ def coerce(name: str, value: Any, source: str) -> Any:
     kind = FIELD_TYPES[name]
     where = f"{source}: {name}" if source != "command line" else f"--{_flag(name)}"
     try:
+        if kind is Floats:
+            if isinstance(value, str):
+                items = [v.strip() for v in value.split(",") if v.strip()]
+            elif isinstance(value, list | tuple):
+                items = list(value)
+            elif isinstance(value, int | float) and not isinstance(value, bool):
+                items = [value]
+            else:
+                raise TypeError
+            if any(isinstance(item, bool) for item in items):
+                raise TypeError
+            return tuple(float(item) for item in items)
         if kind is tuple:
             if isinstance(value, str):
                 items = [v.strip() for v in value.split(",") if v.strip()]
@@ -223,6 +273,7 @@ def coerce(name: str, value: Any, source: str) -> Any:
     except (TypeError, ValueError):
         expected = {
             tuple: "a comma-separated list of integers",
+            Floats: "a comma-separated list of numbers",
             int: "an integer",
             float: "a number",
             bool: "true or false",

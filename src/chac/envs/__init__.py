@@ -1,7 +1,14 @@
-"""chac's environments, registered with Gymnasium, and their per-environment presets."""
+"""chac's environments, registered with Gymnasium, and their per-environment presets.
+
+Importing this package registers chac's ids; the MuJoCo modules themselves are imported only when
+one of their envs is made. Goal envs of other packages are trained through :mod:`chac.envs.adapter`.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import io
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -32,11 +39,45 @@ PRESETS: dict[str, dict[str, Any]] = {
         "forward_model_hidden": (64, 64),
         "epochs": 30,
     },
+    # The MuJoCo tasks, with the paper's settings (DESIGN sections 1 and 2): time scales of the HAC
+    # reference, 100 training and 25 test episodes per epoch, forward models of 3 x 256.
+    "chac/AntReacher-v0": {
+        "levels": 2,
+        "time_scales": (23, 23),
+        "train_episodes": 100,
+        "test_episodes": 25,
+        "forward_model_hidden": (256, 256, 256),
+        "action_noise": 0.2,
+        "subgoal_noise": 0.2,
+    },
+    "chac/AntFourRooms-v0": {
+        "levels": 2,
+        "time_scales": (27, 27),
+        "train_episodes": 100,
+        "test_episodes": 25,
+        "forward_model_hidden": (256, 256, 256),
+        "action_noise": 0.2,
+        "subgoal_noise": 0.2,
+    },
+    # Subgoals are joint angles with half-range 2pi: 0.1 keeps their noise near 0.6 rad; the HAC
+    # reference also used 0.1 on the UR5's motors.
+    "chac/UR5Reacher-v0": {
+        "levels": 3,
+        "time_scales": (10, 10, 10),
+        "train_episodes": 100,
+        "test_episodes": 25,
+        "forward_model_hidden": (256, 256, 256),
+        "action_noise": 0.1,
+        "subgoal_noise": 0.1,
+    },
 }
 """Per-environment settings that replace the defaults; the command line overrides them."""
 
 _REGISTERED = {
     "chac/PointFourRooms-v0": "chac.envs.point_four_rooms:PointFourRoomsEnv",
+    "chac/AntReacher-v0": "chac.envs.ant_reacher:AntReacherEnv",
+    "chac/AntFourRooms-v0": "chac.envs.ant_four_rooms:AntFourRoomsEnv",
+    "chac/UR5Reacher-v0": "chac.envs.ur5_reacher:UR5ReacherEnv",
 }
 for _env_id, _entry_point in _REGISTERED.items():
     if _env_id not in gym.registry:
@@ -55,27 +96,82 @@ class UnknownEnvError(ValueError):
 def make_hac_env(config: Any, render_mode: str | None = None) -> tuple[gym.Env, HACSpec]:
     """The environment of a run and its :class:`HACSpec`.
 
-    ``config`` is a :class:`chac.config.TrainConfig`. Problems the user can fix (unknown id, an env
-    that does not describe what HAC needs) raise :class:`chac.config.ConfigError` with one line.
+    ``config`` is a :class:`chac.config.TrainConfig`. chac's own envs describe themselves; any other
+    goal env is wrapped in :class:`chac.envs.adapter.GoalEnvAdapter` with the config's adapter
+    options. Problems the user can fix (unknown id, an env that is not a goal env, information the
+    adapter can neither find nor was given) raise :class:`chac.config.ConfigError` with one line.
     """
-    from chac.config import ConfigError
+    from chac.config import ADAPTER_FIELDS, ConfigError
 
     kwargs = {} if render_mode is None else {"render_mode": render_mode}
     try:
         env = make_env(config.env, **kwargs)
     except UnknownEnvError as e:
         raise ConfigError(str(e)) from None
+    adapter_options = {name: tuple(getattr(config, name, ())) for name in ADAPTER_FIELDS}
+    if isinstance(env.unwrapped, HACGoalEnv):
+        given = [name for name, value in adapter_options.items() if value]
+        if given:
+            env.close()
+            raise ConfigError(
+                f"--{given[0].replace('_', '-')} is for goal envs chac did not write; "
+                f"{config.env} describes its own subgoal space and thresholds"
+            )
+        return env, hac_spec_of(env)
+    from chac.envs.adapter import adapt
+
     try:
-        spec = hac_spec_of(env)
-    except TypeError as e:
-        raise ConfigError(f"env {config.env!r} cannot be trained with HAC: {e}") from None
-    return env, spec
+        adapter = adapt(env, config.env, log=_print_once, **adapter_options)
+    except ConfigError:
+        env.close()
+        raise
+    return adapter, adapter.hac_spec()
+
+
+_printed: set[str] = set()
+
+
+def _print_once(line: str) -> None:
+    """Print a line the first time only: a run makes the same env more than once (train, test)."""
+    if line not in _printed:
+        _printed.add(line)
+        print(line, flush=True)
+
+
+def _register_robotics_envs() -> None:
+    """Import gymnasium-robotics, which registers its envs, if it is installed."""
+    # Its import prints a notice about Adroit envs' rewards to stderr; keep it for users of those.
+    notice = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(notice):
+            import gymnasium_robotics  # noqa: F401
+    except ImportError:
+        return
+    if "Adroit" in notice.getvalue():
+        _adroit_notice.append(notice.getvalue())
+
+
+_adroit_notice: list[str] = []
 
 
 def make_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """``gym.make`` with a one-line error for ids Gymnasium does not know."""
-    if env_id not in gym.registry:
+    """``gym.make`` with a one-line error for ids Gymnasium does not know.
+
+    An id that is not registered yet may be one of gymnasium-robotics' (FetchReach-v4,
+    PointMaze_UMaze-v3, ...), so that package is imported, when installed, before giving up.
+    """
+    if env_id not in gym.registry and ":" not in env_id:
+        _register_robotics_envs()
+        if env_id.startswith("AdroitHand") and _adroit_notice:
+            print(_adroit_notice[0].strip(), file=sys.stderr)
+    if env_id not in gym.registry and ":" not in env_id:
         known = ", ".join(sorted(i for i in gym.registry if i.startswith("chac/")))
-        raise UnknownEnvError(f"unknown env id {env_id!r} (chac's own: {known})")
-    # Our goal envs have no time limit of their own: the hierarchy bounds each episode.
-    return gym.make(env_id, disable_env_checker=True, **kwargs)
+        raise UnknownEnvError(
+            f"unknown env id {env_id!r} (chac's own: {known}; any registered Gymnasium goal env "
+            "works through the adapter, see docs/environments.md)"
+        )
+    try:
+        # Our goal envs have no time limit of their own: the hierarchy bounds each episode.
+        return gym.make(env_id, disable_env_checker=True, **kwargs)
+    except (gym.error.Error, ModuleNotFoundError) as e:
+        raise UnknownEnvError(f"cannot make env {env_id!r}: {e}") from None

@@ -1,0 +1,214 @@
+"""Train CHAC on a Gymnasium goal env that chac did not write (gymnasium-robotics' Fetch, mazes, ...).
+
+Such an env has an observation dict with ``observation``, ``achieved_goal`` and ``desired_goal`` but
+does not say what HAC needs. The adapter fills that in:
+
+- HAC's state is ``concat(observation, achieved_goal)``, so that the end-goal projection is a slice
+  of the state, whatever the env puts into its ``observation``.
+- The subgoal space is the achieved-goal space, and the subgoal projection the same slice.
+- Subgoal bounds: ``subgoal_low``/``subgoal_high`` if given, else the finite bounds of
+  ``observation_space["achieved_goal"]``.
+- End-goal threshold: ``goal_threshold`` if given (one value for every dimension, or one per
+  dimension), else the env's ``distance_threshold`` attribute. That is a Euclidean radius d, while
+  HAC reaches goals per dimension; the adapter uses d / sqrt(n) in each of the n dimensions: the box
+  inscribed in the ball, so whatever HAC counts as reached the env counts as reached too.
+- Subgoal threshold: ``subgoal_threshold`` if given, else the end-goal threshold.
+
+What it derived is printed in one line. What it cannot derive raises :class:`ConfigError` naming the
+option to give. Episodes end where the hierarchy ends them, or earlier where the env's own time limit
+(``max_episode_steps`` of its registration) truncates them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from chac.config import ConfigError
+from chac.envs.base import HACSpec
+
+GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
+
+
+def _flat_box(space: spaces.Space, key: str, env_id: str) -> spaces.Box:
+    if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+        raise ConfigError(
+            f"env {env_id!r} cannot be adapted: observation_space[{key!r}] must be a 1-D Box, got {space}"
+        )
+    return space
+
+
+def _per_dimension(values: Sequence[float], n: int, option: str, env_id: str) -> np.ndarray:
+    """One value for every dimension, or exactly one per dimension."""
+    values = np.asarray(values, dtype=np.float64)
+    if values.size == 1:
+        return np.full(n, float(values[0]))
+    if values.size != n:
+        raise ConfigError(
+            f"--{option} for {env_id} needs 1 or {n} values (its achieved goal has {n} dimensions), "
+            f"got {values.size}"
+        )
+    return values
+
+
+def _fmt(values: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
+
+
+class GoalEnvAdapter(gym.Wrapper):
+    """A goal env seen the way HAC needs it; build it with :func:`adapt`."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        subgoal_low: np.ndarray,
+        subgoal_high: np.ndarray,
+        goal_threshold: np.ndarray,
+        subgoal_threshold: np.ndarray,
+    ):
+        super().__init__(env)
+        obs_box = env.observation_space["observation"]
+        goal_box = env.observation_space["achieved_goal"]
+        self.obs_dim = int(obs_box.shape[0])
+        self.goal_dim = int(goal_box.shape[0])
+        state_box = spaces.Box(
+            np.concatenate([obs_box.low, goal_box.low]).astype(np.float64),
+            np.concatenate([obs_box.high, goal_box.high]).astype(np.float64),
+            dtype=np.float64,
+        )
+        self.observation_space = spaces.Dict(
+            {
+                "observation": state_box,
+                "achieved_goal": env.observation_space["achieved_goal"],
+                "desired_goal": env.observation_space["desired_goal"],
+            }
+        )
+        self.subgoal_offset = (subgoal_high + subgoal_low) / 2
+        self.subgoal_half_range = (subgoal_high - subgoal_low) / 2
+        self.goal_threshold = goal_threshold
+        self.subgoal_threshold = subgoal_threshold
+        self.subgoals: list[np.ndarray] = []
+        """Kept for the agent's convention; the adapted env draws no subgoal markers."""
+
+    def project_to_goal(self, state: np.ndarray) -> np.ndarray:
+        return np.asarray(state)[..., self.obs_dim : self.obs_dim + self.goal_dim]
+
+    def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
+        return np.asarray(state)[..., self.obs_dim : self.obs_dim + self.goal_dim]
+
+    def _state_obs(self, obs: dict[str, Any]) -> dict[str, np.ndarray]:
+        achieved = np.asarray(obs["achieved_goal"], dtype=np.float64)
+        return {
+            "observation": np.concatenate([np.asarray(obs["observation"], dtype=np.float64), achieved]),
+            "achieved_goal": achieved,
+            "desired_goal": np.asarray(obs["desired_goal"], dtype=np.float64),
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._state_obs(obs), info
+
+    def step(self, action: np.ndarray):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._state_obs(obs), reward, terminated, truncated, info
+
+    def hac_spec(self) -> HACSpec:
+        space = self.action_space
+        return HACSpec(
+            state_dim=self.obs_dim + self.goal_dim,
+            action_low=np.asarray(space.low, dtype=np.float64),
+            action_high=np.asarray(space.high, dtype=np.float64),
+            subgoal_offset=self.subgoal_offset,
+            subgoal_half_range=self.subgoal_half_range,
+            goal_threshold=self.goal_threshold,
+            subgoal_threshold=self.subgoal_threshold,
+            project_to_goal=self.project_to_goal,
+            project_to_subgoal=self.project_to_subgoal,
+        )
+
+
+def adapt(
+    env: gym.Env,
+    env_id: str,
+    subgoal_low: Sequence[float] = (),
+    subgoal_high: Sequence[float] = (),
+    goal_threshold: Sequence[float] = (),
+    subgoal_threshold: Sequence[float] = (),
+    log: Callable[[str], None] | None = print,
+) -> GoalEnvAdapter:
+    """The adapter over ``env``; given values win, the rest is derived from the env or refused."""
+    obs_space = env.observation_space
+    if not isinstance(obs_space, spaces.Dict) or not all(k in obs_space.spaces for k in GOAL_KEYS):
+        raise ConfigError(
+            f"env {env_id!r} is not a goal env: its observation must be a dict with "
+            f"{', '.join(GOAL_KEYS)}, got {type(obs_space).__name__}"
+        )
+    for key in GOAL_KEYS:
+        _flat_box(obs_space[key], key, env_id)
+    n = int(obs_space["achieved_goal"].shape[0])
+    if obs_space["desired_goal"].shape != obs_space["achieved_goal"].shape:
+        raise ConfigError(f"env {env_id!r}: achieved_goal and desired_goal must have the same shape")
+    action_space = env.action_space
+    if not isinstance(action_space, spaces.Box) or not (
+        np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
+    ):
+        raise ConfigError(
+            f"env {env_id!r}: HAC needs a bounded continuous (Box) action space, got {action_space}"
+        )
+
+    notes = []
+    # Subgoal bounds.
+    if subgoal_low or subgoal_high:
+        low = _per_dimension(subgoal_low, n, "subgoal-low", env_id)
+        high = _per_dimension(subgoal_high, n, "subgoal-high", env_id)
+        if np.any(high <= low):
+            raise ConfigError("--subgoal-high must exceed --subgoal-low in every dimension")
+        notes.append(f"subgoal bounds {_fmt(low)} to {_fmt(high)} (given)")
+    else:
+        box = obs_space["achieved_goal"]
+        low, high = np.asarray(box.low, dtype=np.float64), np.asarray(box.high, dtype=np.float64)
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise ConfigError(
+                f"env {env_id!r} does not bound its achieved goals (observation_space['achieved_goal'] "
+                f"is unbounded): give the subgoal space with --subgoal-low and --subgoal-high, "
+                f"{n} values each (or subgoal_low/subgoal_high in the config file)"
+            )
+        notes.append(f"subgoal bounds {_fmt(low)} to {_fmt(high)} (achieved_goal space)")
+    # End-goal threshold.
+    if goal_threshold:
+        goal_thr = _per_dimension(goal_threshold, n, "goal-threshold", env_id)
+        notes.append(f"goal threshold {_fmt(goal_thr)} (given)")
+    else:
+        distance = getattr(env.unwrapped, "distance_threshold", None)
+        if not isinstance(distance, int | float) or isinstance(distance, bool) or not distance > 0:
+            raise ConfigError(
+                f"env {env_id!r} has no distance_threshold attribute: give the end-goal threshold with "
+                f"--goal-threshold (one value, or {n} values: one per achieved-goal dimension)"
+            )
+        goal_thr = np.full(n, float(distance) / math.sqrt(n))
+        notes.append(f"goal threshold {_fmt(goal_thr)} (distance_threshold {distance:g} / sqrt({n}))")
+    # Subgoal threshold.
+    if subgoal_threshold:
+        subgoal_thr = _per_dimension(subgoal_threshold, n, "subgoal-threshold", env_id)
+        notes.append(f"subgoal threshold {_fmt(subgoal_thr)} (given)")
+    else:
+        subgoal_thr = goal_thr.copy()
+        notes.append("subgoal threshold = goal threshold")
+    limit = env.spec.max_episode_steps if env.spec is not None else None
+    if limit:
+        notes.append(f"the env's own time limit ends episodes after {limit} steps")
+    if np.any(goal_thr <= 0) or np.any(subgoal_thr <= 0):
+        raise ConfigError("--goal-threshold and --subgoal-threshold must be positive")
+
+    adapter = GoalEnvAdapter(env, low, high, goal_thr, subgoal_thr)
+    if log is not None:
+        log(
+            f"adapter for {env_id}: state = observation ({adapter.obs_dim}) + achieved_goal ({n}); "
+            + "; ".join(notes)
+        )
+    return adapter

@@ -1,0 +1,217 @@
+"""What chac's MuJoCo goal environments share: the model, substeps, the state vector, rendering.
+
+A subclass hands over an MJCF string and the number of physics steps per action, says how to draw
+a goal and a subgoal (a world position for each), and samples starts and goals in ``_sample``. The
+state is qpos followed by qvel; ``step`` clips the action to the action space, applies it as the
+controls for ``substeps`` physics steps and returns the goal-env observation with the sparse reward.
+
+Rendering (``render_mode="rgb_array"``) needs no display: on Linux MUJOCO_GL defaults to ``egl``
+(set before mujoco is first imported). The end goal and each level's current subgoal (the
+``subgoals`` attribute, lowest level first, set by the agent) are drawn as coloured spheres added to
+the scene as user geoms, so they never take part in the physics.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+# The GL backend is chosen when mujoco is imported; EGL renders without a display.
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium import spaces  # noqa: E402
+
+from chac.envs.base import HACGoalEnv  # noqa: E402
+
+GOAL_COLOUR = (0.9, 0.1, 0.1, 1.0)
+"""RGBA of the end-goal marker (red)."""
+SUBGOAL_COLOURS = ((0.1, 0.35, 0.95, 1.0), (0.1, 0.8, 0.2, 1.0), (0.85, 0.1, 0.85, 1.0))
+"""RGBA of the subgoal markers of levels 0, 1, 2 (blue, green, magenta): the subgoal that level is
+pursuing, i.e. the one proposed by the level above it."""
+
+FRAME_SIZE = 480
+"""Width and height in pixels of a rendered frame."""
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """A free camera looking at ``lookat`` from ``distance``, turned by azimuth/elevation (degrees)."""
+
+    lookat: tuple[float, float, float]
+    distance: float
+    azimuth: float
+    elevation: float
+
+
+def visual_xml(frame_size: int = FRAME_SIZE) -> str:
+    """MJCF shared by every scene: an offscreen buffer for the frames, a sky, a checkered floor."""
+    return f"""
+  <visual>
+    <global offwidth="{frame_size}" offheight="{frame_size}"/>
+    <quality shadowsize="2048"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.1 0.15 0.25"
+             width="64" height="64"/>
+    <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.6 0.6 0.58" rgb2="0.5 0.5 0.48"
+             width="256" height="256"/>
+    <material name="floor_mat" texture="floor_tex" texrepeat="8 8" reflectance="0.05"/>
+    <material name="wall_mat" rgba="0.35 0.3 0.28 1"/>
+  </asset>"""
+
+
+class MujocoGoalEnv(HACGoalEnv):
+    """A goal env simulated with the mujoco bindings; see the module docstring."""
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    goal_marker_radius = 0.1
+    """Radius of the end-goal sphere in rendered frames (world units)."""
+    subgoal_marker_radius = 0.08
+    """Radius of each subgoal sphere."""
+
+    def __init__(self, xml: str, substeps: int, camera: CameraView, render_mode: str | None = None):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        self.render_mode = render_mode
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.substeps = substeps
+        self.camera_view = camera
+        self.goal = np.zeros(0)
+        self.subgoals: list[np.ndarray] = []
+        """Subgoals to draw in rendered frames, lowest level first (set by the agent)."""
+        self._renderer: mujoco.Renderer | None = None
+        self._instabilities_seen = 0
+        low = self.model.actuator_ctrlrange[:, 0].astype(np.float32)
+        high = self.model.actuator_ctrlrange[:, 1].astype(np.float32)
+        self.action_space = spaces.Box(low, high, dtype=np.float32)
+
+    def _goal_env_spaces(self, goal_dim: int) -> None:
+        """The observation space: the state vector, and the achieved and desired goals."""
+        state = spaces.Box(-np.inf, np.inf, shape=(self.model.nq + self.model.nv,), dtype=np.float64)
+        goal = spaces.Box(-np.inf, np.inf, shape=(goal_dim,), dtype=np.float64)
+        self.observation_space = spaces.Dict(
+            {"observation": state, "achieved_goal": goal, "desired_goal": goal}
+        )
+
+    # --- what a subclass provides ---------------------------------------------------------------
+    def _sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(qpos, qvel, goal) of a new episode, drawn with ``self.np_random``."""
+        raise NotImplementedError
+
+    def goal_marker_position(self, goal: np.ndarray) -> np.ndarray:
+        """Where in the world to draw an end goal."""
+        raise NotImplementedError
+
+    def subgoal_marker_position(self, subgoal: np.ndarray) -> np.ndarray:
+        """Where in the world to draw a subgoal."""
+        raise NotImplementedError
+
+    # --- simulation ------------------------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        """The flat state: qpos then qvel."""
+        return np.concatenate([self.data.qpos, self.data.qvel])
+
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Put the simulation in this configuration, at rest otherwise (no controls, no forces)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self._instabilities_seen = 0
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
+        mujoco.mj_forward(self.model, self.data)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        state = self.state()
+        return {
+            "observation": state,
+            "achieved_goal": np.asarray(self.project_to_goal(state), dtype=np.float64),
+            "desired_goal": self.goal.copy(),
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        qpos, qvel, goal = self._sample()
+        self.set_state(qpos, qvel)
+        self.goal = np.asarray(goal, dtype=np.float64)
+        self.subgoals = []
+        return self._obs(), {"is_success": False}
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=np.float64)
+        shape = self.action_space.shape
+        if action.shape != shape:
+            raise ValueError(f"action must have shape {shape}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite, got {action}")
+        self.data.ctrl[:] = np.clip(action, self.action_space.low, self.action_space.high)
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+        obs = self._obs()
+        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
+        info = {"is_success": reward == 0.0}
+        if self._instabilities() > self._instabilities_seen:
+            # MuJoCo has reset the simulation to its initial pose: say so rather than stay silent.
+            self._instabilities_seen = self._instabilities()
+            info["simulation_unstable"] = True
+            warnings.warn(f"{type(self).__name__}: the simulation became unstable and was reset", stacklevel=2)
+        return obs, reward, False, False, info
+
+    def _instabilities(self) -> int:
+        w = self.data.warning
+        bad = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+        return int(sum(w[kind].number for kind in bad))
+
+    # --- rendering -------------------------------------------------------------------------------
+    def _camera(self) -> mujoco.MjvCamera:
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        camera.lookat[:] = self.camera_view.lookat
+        camera.distance = self.camera_view.distance
+        camera.azimuth = self.camera_view.azimuth
+        camera.elevation = self.camera_view.elevation
+        return camera
+
+    def _add_marker(self, scene: mujoco.MjvScene, position: np.ndarray, radius: float, rgba) -> None:
+        if scene.ngeom >= scene.maxgeom:
+            return
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(
+            geom,
+            mujoco.mjtGeom.mjGEOM_SPHERE,
+            np.full(3, radius),
+            np.asarray(position, dtype=np.float64),
+            np.eye(3).flatten(),
+            np.asarray(rgba, dtype=np.float32),
+        )
+        geom.emission = 0.6  # markers stay recognisably coloured in shadow
+        geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+        scene.ngeom += 1
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, FRAME_SIZE, FRAME_SIZE)
+        self._renderer.update_scene(self.data, camera=self._camera())
+        scene = self._renderer.scene
+        if self.goal.size:
+            position = self.goal_marker_position(self.goal)
+            self._add_marker(scene, position, self.goal_marker_radius, GOAL_COLOUR)
+        for level, subgoal in enumerate(self.subgoals):
+            colour = SUBGOAL_COLOURS[level % len(SUBGOAL_COLOURS)]
+            position = self.subgoal_marker_position(np.asarray(subgoal, dtype=np.float64))
+            self._add_marker(scene, position, self.subgoal_marker_radius, colour)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

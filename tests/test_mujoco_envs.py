@@ -1,0 +1,286 @@
+"""chac's MuJoCo goal envs: AntReacher, AntFourRooms, UR5Reacher."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: headless frames
+
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from chac.cli import main
+from chac.config import ConfigError, TrainConfig, resolve
+from chac.envs import hac_spec_of, make_env, make_hac_env, preset_for
+from chac.envs.ant import START_HEIGHT, START_JOINTS
+from chac.envs.ant_four_rooms import DOORWAY, AntFourRoomsEnv, room_of
+from chac.envs.ant_reacher import AntReacherEnv
+from chac.envs.mujoco_base import FRAME_SIZE
+from chac.envs.ur5_reacher import HOME, START_SPREAD, UR5ReacherEnv, forward_kinematics
+from chac.trainer import Trainer
+
+IDS = {
+    "chac/AntReacher-v0": AntReacherEnv,
+    "chac/AntFourRooms-v0": AntFourRoomsEnv,
+    "chac/UR5Reacher-v0": UR5ReacherEnv,
+}
+ENV_CLASSES = list(IDS.values())
+
+
+@pytest.mark.filterwarnings("ignore:.*infinity")  # the state's bounds are infinite, as intended
+@pytest.mark.parametrize("cls", ENV_CLASSES)
+def test_passes_gymnasiums_env_checker(cls):
+    env = cls()
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("cls", ENV_CLASSES)
+def test_compute_reward_is_vectorised_and_equals_the_step_reward(cls):
+    env = cls()
+    env.reset(seed=0)
+    achieved, desired, rewards = [], [], []
+    for t in range(40):
+        if t == 30:  # put the robot on its goal, so that some rewards are 0
+            if cls is UR5ReacherEnv:
+                env.set_state(env.goal.copy(), np.zeros(3))
+            else:
+                env.set_state(*env.start_configuration(env.goal[:2]))
+        action = env.action_space.sample() if t < 30 else np.zeros(env.action_space.shape, np.float32)
+        obs, r, terminated, truncated, info = env.step(action)
+        assert not terminated and not truncated and info["is_success"] == (r == 0.0)
+        achieved.append(obs["achieved_goal"])
+        desired.append(obs["desired_goal"])
+        rewards.append(r)
+    batch = env.compute_reward(np.array(achieved), np.array(desired), None)
+    assert batch.shape == (40,)
+    np.testing.assert_array_equal(batch, rewards)
+    assert rewards[30] == 0.0 and min(rewards) == -1.0
+
+
+@pytest.mark.parametrize("cls", ENV_CLASSES)
+def test_reset_with_a_seed_is_deterministic(cls):
+    a, b = cls(), cls()
+    for seed in (0, 1):
+        oa, _ = a.reset(seed=seed)
+        ob, _ = b.reset(seed=seed)
+        for key in oa:
+            np.testing.assert_array_equal(oa[key], ob[key])
+        action = a.action_space.sample()
+        np.testing.assert_array_equal(a.step(action)[0]["observation"], b.step(action)[0]["observation"])
+    assert not np.array_equal(a.reset(seed=0)[0]["desired_goal"], a.reset(seed=1)[0]["desired_goal"])
+
+
+def test_ant_reacher_starts_and_goals_respect_their_ranges():
+    env = AntReacherEnv()
+    env.reset(seed=0)
+    for _ in range(300):
+        obs, _ = env.reset()
+        state, goal = obs["observation"], obs["desired_goal"]
+        assert np.all(np.abs(state[:2]) <= 9.5) and np.all(np.abs(goal[:2]) <= 9.5)
+        assert 0.45 <= goal[2] <= 0.55 and state[2] == START_HEIGHT
+        assert np.linalg.norm(state[:2] - goal[:2]) > 8.0
+        np.testing.assert_array_equal(state[3:7], [1, 0, 0, 0])
+        np.testing.assert_array_equal(state[7:15], START_JOINTS)
+        np.testing.assert_array_equal(state[15:], np.zeros(14))
+
+
+def test_ant_four_rooms_puts_start_and_goal_in_different_rooms():
+    env = AntFourRoomsEnv()
+    env.reset(seed=0)
+    rooms = set()
+    for _ in range(300):
+        obs, _ = env.reset()
+        start, goal = obs["observation"][:2], obs["desired_goal"][:2]
+        assert room_of(start) != room_of(goal)
+        for xy in (start, goal):
+            assert np.all((np.abs(xy) >= 3.0) & (np.abs(xy) <= 6.5))
+        assert 0.45 <= obs["desired_goal"][2] <= 0.55
+        rooms.add((room_of(start), room_of(goal)))
+    assert len(rooms) == 12  # every ordered pair of different rooms occurs
+
+
+def test_ur5_goals_are_feasible_by_mujocos_own_kinematics():
+    env = UR5ReacherEnv()
+    env.reset(seed=0)
+    elbow_body = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, "forearm_link")
+    wrist_site = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "wrist")
+    for _ in range(200):
+        obs, _ = env.reset()
+        goal, start = obs["desired_goal"], obs["observation"]
+        assert -math.pi <= goal[0] <= math.pi and abs(goal[0]) > math.pi / 4
+        assert -math.pi / 4 <= goal[1] <= 0 and -math.pi / 4 <= goal[2] <= math.pi / 4
+        assert np.all(np.abs(start[:3] - HOME) <= START_SPREAD) and np.all(start[3:] == 0)
+        env.set_state(goal, np.zeros(3))  # the arm at its goal: where are the elbow and the wrist?
+        assert env.data.xpos[elbow_body][2] > 0.05 and env.data.site_xpos[wrist_site][2] > 0.15
+
+
+def test_ur5_forward_kinematics_matches_mujoco_with_the_real_link_offsets():
+    env = UR5ReacherEnv()
+    wrist_site = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "wrist")
+    rng = np.random.default_rng(0)
+    for angles in rng.uniform(-math.pi, math.pi, size=(20, 3)):
+        env.set_state(angles, np.zeros(3))
+        np.testing.assert_allclose(forward_kinematics(angles)[1], env.data.site_xpos[wrist_site], atol=1e-9)
+    # At zero angles: along x by both links, sideways by 0.13585 - 0.1197, up by 0.089159.
+    np.testing.assert_allclose(forward_kinematics(np.zeros(3))[1], [0.81725, 0.01615, 0.089159])
+
+
+def _push(env, start_xy, force_x: float = 10.0, steps: int = 150) -> np.ndarray:
+    """The torso's xyz over ``steps`` random actions while a constant force (about 1 g) pushes it along x."""
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    env.set_state(*env.start_configuration(np.array(start_xy)))
+    env.data.xfrc_applied[mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, "torso"), 0] = force_x
+    path = []
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(env.action_space.sample())
+        assert "simulation_unstable" not in info  # MuJoCo would have reset the ant to the origin
+        path.append(obs["observation"][:3])
+    return np.array(path)
+
+
+def test_the_ant_cannot_pass_through_a_wall():
+    env = AntFourRoomsEnv()
+    # Pushed into the central cross where it is solid (|y| < 3.5), the torso stays out of it.
+    path = _push(env, (-2.5, -1.5))
+    assert path[:, 0].max() < -0.5
+    assert path[-1, 0] > -1.0  # it did reach the wall, and stayed there
+    # The same push through the doorway (|y| in [3.5, 6.5]) carries it into the next room.
+    assert np.mean(DOORWAY) == 5.0
+    assert _push(env, (-2.0, -5.0), steps=40)[:, 0].max() > 1.0
+    # Into the outer walls, whose inner faces lie at 8 (four rooms) and 11.75 (reacher).
+    for env, start, face in ((env, (5.0, 5.0), 8.0), (AntReacherEnv(), (9.0, 0.0), 11.75)):
+        path = _push(env, start)
+        assert path[:, 0].max() < face and path[-1, 0] > face - 1.0
+
+
+@pytest.mark.parametrize("cls", ENV_CLASSES)
+def test_actions_are_clipped_and_bad_ones_rejected(cls):
+    a, b = cls(), cls()
+    a.reset(seed=3)
+    b.reset(seed=3)
+    high = a.action_space.high
+    np.testing.assert_array_equal(a.step(high * 7)[0]["observation"], b.step(high)[0]["observation"])
+    with pytest.raises(ValueError, match="finite"):
+        a.step(np.full(a.action_space.shape, np.nan))
+    with pytest.raises(ValueError, match="finite"):
+        a.step(np.full(a.action_space.shape, np.inf))
+    with pytest.raises(ValueError, match="shape"):
+        a.step(np.zeros(a.action_space.shape[0] + 1))
+
+
+def test_describe_themselves_for_hac():
+    ant = hac_spec_of(make_env("chac/AntFourRooms-v0"))
+    assert (ant.state_dim, ant.action_dim, ant.goal_dim, ant.subgoal_dim) == (29, 8, 3, 5)
+    np.testing.assert_array_equal(ant.subgoal_offset - ant.subgoal_half_range, [-8, -8, 0, -3, -3])
+    np.testing.assert_array_equal(ant.subgoal_offset + ant.subgoal_half_range, [8, 8, 1, 3, 3])
+    np.testing.assert_array_equal(ant.goal_threshold, [0.4, 0.4, 0.2])
+    np.testing.assert_array_equal(ant.subgoal_threshold, [0.4, 0.4, 0.2, 0.8, 0.8])
+    state = np.arange(29.0)
+    state[2], state[15], state[16] = 1.7, -5.0, 2.0
+    np.testing.assert_array_equal(ant.project_to_subgoal(state), [0, 1, 1.0, -3.0, 2.0])
+    np.testing.assert_array_equal(ant.project_to_goal(state[None])[0], [0, 1, 1.7])  # batches too
+
+    reacher = hac_spec_of(make_env("chac/AntReacher-v0"))
+    np.testing.assert_array_equal(reacher.subgoal_half_range, [11.75, 11.75, 0.5, 3, 3])
+    np.testing.assert_array_equal(reacher.goal_threshold, [0.5, 0.5, 0.2])
+    np.testing.assert_array_equal(reacher.subgoal_threshold, [0.5, 0.5, 0.2, 0.5, 0.5])
+
+    ur5 = hac_spec_of(make_env("chac/UR5Reacher-v0"))
+    assert (ur5.state_dim, ur5.action_dim, ur5.goal_dim, ur5.subgoal_dim) == (6, 3, 3, 6)
+    np.testing.assert_allclose(ur5.subgoal_half_range, [2 * math.pi] * 3 + [4] * 3)
+    np.testing.assert_array_equal(ur5.goal_threshold, [0.0291, 0.0436, 0.0873])
+    np.testing.assert_array_equal(ur5.subgoal_threshold, [0.0873] * 3 + [2] * 3)
+    state = np.array([7.0, -1.0, -7.0, 5.0, -0.5, -9.0])
+    np.testing.assert_allclose(ur5.project_to_goal(state), [7 - 2 * math.pi, -1, -7 + 2 * math.pi])
+    np.testing.assert_allclose(ur5.project_to_subgoal(state)[3:], [4, -0.5, -4])
+
+
+def test_registered_without_a_time_limit_of_their_own():
+    for env_id, cls in IDS.items():
+        env = make_env(env_id)
+        assert isinstance(env.unwrapped, cls) and env.spec.max_episode_steps is None
+
+
+def _marker_pixels(frame: np.ndarray, channel: int) -> np.ndarray:
+    """Pixels where one colour channel clearly dominates the other two."""
+    f = frame.astype(np.float64)
+    others = [c for c in range(3) if c != channel]
+    return (f[..., channel] > 100) & (f[..., channel] > 1.5 * f[..., others].max(axis=-1))
+
+
+@pytest.mark.parametrize("env_id", list(IDS))
+def test_renders_headless_with_goal_and_subgoal_markers(env_id):
+    env = make_env(env_id, render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    bare = env.render()
+    assert bare.shape == (FRAME_SIZE, FRAME_SIZE, 3) and bare.dtype == np.uint8
+    assert bare.std() > 10  # not blank
+    # A subgoal for each level below the top: between the start and the goal, each a little apart.
+    start = base.project_to_subgoal(obs["observation"])
+    goal_like = start.copy()
+    goal_like[:3] = obs["desired_goal"]
+    base.subgoals = [start + (goal_like - start) * f for f in (0.35, 0.7)]
+    frame = env.render()
+    goal = base.goal
+    base.goal = np.zeros(0)  # no end goal: no markers at all
+    empty = env.render()
+    base.goal = goal
+    red = _marker_pixels(bare, 0).sum() - _marker_pixels(empty, 0).sum()
+    blue = _marker_pixels(frame, 2).sum() - _marker_pixels(bare, 2).sum()
+    green = _marker_pixels(frame, 1).sum() - _marker_pixels(bare, 1).sum()
+    assert red > 20 and blue > 20 and green > 20, (red, blue, green)
+    base.subgoals = []  # the subgoal markers go with the list
+    np.testing.assert_array_equal(env.render(), bare)
+    env.close()
+
+
+def test_presets_follow_design_and_the_command_line_overrides_them():
+    four = preset_for("chac/AntFourRooms-v0")
+    assert (four["levels"], four["time_scales"], four["train_episodes"]) == (2, (27, 27), 100)
+    assert four["forward_model_hidden"] == (256, 256, 256)
+    assert preset_for("chac/AntReacher-v0")["time_scales"] == (23, 23)
+    ur5 = preset_for("chac/UR5Reacher-v0")
+    assert (ur5["levels"], ur5["time_scales"]) == (3, (10, 10, 10))
+    config, origin = resolve({}, {"env": "chac/UR5Reacher-v0", "action_noise": 0.3})
+    assert config.time_scales == (10, 10, 10) and origin["time_scales"] == "preset"
+    assert config.action_noise == 0.3 and origin["action_noise"] == "cli"
+
+
+def test_chac_train_prints_and_saves_the_preset(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--env", "chac/UR5Reacher-v0", "--run-dir", str(run), "--epochs", "1",
+            "--train-episodes", "1", "--test-episodes", "1", "--pretrain-episodes", "5"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "preset of chac/UR5Reacher-v0" in out and "time_scales=10,10,10" in out
+    saved = tomllib.loads((run / "config.toml").read_text())["train"]
+    assert saved["time_scales"] == [10, 10, 10] and saved["train_episodes"] == 1
+
+
+def test_adapter_options_are_refused_for_chacs_own_envs():
+    config = TrainConfig(env="chac/AntReacher-v0", goal_threshold=(0.1,))
+    with pytest.raises(ConfigError, match="--goal-threshold is for goal envs chac did not write"):
+        make_hac_env(config)
+
+
+TINY = TrainConfig(epochs=1, time_scales=(4, 4), train_episodes=3, test_episodes=2, pretrain_episodes=1,
+                   min_buffer=10, updates=2, batch_size=16, forward_model_hidden=(16,), hidden=(16, 16),
+                   eta=0.5, quiet=True)
+
+
+@pytest.mark.parametrize("env_id", list(IDS))
+def test_a_few_chac_episodes_train_without_error(tmp_path, env_id):
+    levels = preset_for(env_id)["levels"]
+    config = dataclasses.replace(TINY, env=env_id, levels=levels, time_scales=(4,) * levels,
+                                 run_dir=str(tmp_path / "run"))
+    (row,) = Trainer(config).train()
+    assert row["episodes"] == 3 and row["env_steps"] > 0
+    assert math.isfinite(row["level0/critic_loss"]) and math.isfinite(row["level0/curiosity_mean"])
