@@ -59,6 +59,13 @@ def save_atomic(state: dict[str, Any], path: str | Path) -> None:
             os.close(fd)
 
 
+def remove_stale_temporaries(directory: str | Path) -> None:
+    """Delete half-written temporaries that a killed process left (never a finished checkpoint)."""
+    for tmp in Path(directory).glob(".*.tmp-*"):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
 def load(path: str | Path) -> dict[str, Any]:
     """Read a checkpoint, or raise :class:`CheckpointError` naming what is wrong with it."""
     path = Path(path)

@@ -326,6 +326,7 @@ class Trainer:
         config = load_run_config(run_dir)
         if epochs is not None:
             config = dataclasses.replace(config, epochs=epochs)
+        checkpoint.remove_stale_temporaries(checkpoint.checkpoint_dir(run_dir))
         state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST)
         check_compatible(state, config, run_dir)
         trainer = cls(config)

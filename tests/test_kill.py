@@ -1,0 +1,65 @@
+"""SIGKILL at random moments: resume always continues from the last complete checkpoint."""
+
+from __future__ import annotations
+
+import csv
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from chac import checkpoint
+from chac.cli import main
+
+TINY = (
+    "--epochs 4 --train-episodes 8 --test-episodes 2 --pretrain-episodes 1 --min-buffer 10 --updates 20 "
+    "--batch-size 64 --time-scales 5,5 --hidden 16,16 --forward-model-hidden 16 --quiet"
+).split()
+TRIALS = 10
+
+
+def rows(run: Path) -> list[dict[str, str]]:
+    with open(run / "progress.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(f)]
+
+
+def test_sigkill_at_random_moments_never_loses_or_duplicates_a_row(tmp_path):
+    reference = tmp_path / "reference"
+    started = time.perf_counter()
+    assert main(["train", "--run-dir", str(reference), *TINY]) == 0
+    duration = time.perf_counter() - started
+    expected = rows(reference)
+    rng = random.Random(0)
+    resumed_from = []
+    for trial in range(TRIALS):
+        run = tmp_path / f"trial{trial}"
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(run), *TINY],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        # Wait until the run has started writing, then kill it at a random moment.
+        deadline = time.time() + 60
+        while not (run / "progress.csv").exists() and proc.poll() is None:
+            assert time.time() < deadline
+            time.sleep(0.02)
+        time.sleep(rng.uniform(0.0, duration))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        latest = run / "checkpoints" / checkpoint.LATEST
+        if not latest.exists():  # killed inside the first epoch: nothing to resume, start afresh
+            resumed_from.append(0)
+            for leftover in run.iterdir():
+                if leftover.is_file():
+                    leftover.unlink()
+            assert main(["train", "--run-dir", str(run), *TINY]) == 0
+        else:
+            state = checkpoint.load(latest)  # never corrupt: loads, and its rows are complete
+            assert len(state["history"]) == state["epoch"]
+            resumed_from.append(state["epoch"])
+            assert main(["train", "--resume", str(run)]) == 0
+        assert rows(run) == expected, f"trial {trial}"
+        assert not list((run / "checkpoints").glob(".*.tmp-*"))
+    assert len(set(resumed_from)) > 1  # the kills really landed at different points
