@@ -155,8 +155,8 @@ def test_the_ant_cannot_pass_through_a_wall():
     assert np.mean(DOORWAY) == 5.0
     assert _push(env, (-2.0, -5.0), steps=40)[:, 0].max() > 1.0
     # Into the outer walls, whose inner faces lie at 8 (four rooms) and 11.75 (reacher).
-    for env, start, face in ((env, (5.0, 5.0), 8.0), (AntReacherEnv(), (9.0, 0.0), 11.75)):
-        path = _push(env, start)
+    for arena, start, face in ((env, (5.0, 5.0), 8.0), (AntReacherEnv(), (9.0, 0.0), 11.75)):
+        path = _push(arena, start)
         assert path[:, 0].max() < face and path[-1, 0] > face - 1.0
 
 
@@ -284,3 +284,14 @@ def test_a_few_chac_episodes_train_without_error(tmp_path, env_id):
     (row,) = Trainer(config).train()
     assert row["episodes"] == 3 and row["env_steps"] > 0
     assert math.isfinite(row["level0/critic_loss"]) and math.isfinite(row["level0/curiosity_mean"])
+
+
+def test_an_unstable_simulation_is_reported(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its MUJOCO_LOG.TXT into the working directory
+    env = AntFourRoomsEnv()
+    env.reset(seed=0)
+    env.data.qvel[:] = 1e12
+    with pytest.warns(UserWarning, match="unstable"):
+        _, _, _, _, info = env.step(np.zeros(8, dtype=np.float32))
+    assert info["simulation_unstable"]
+    assert "simulation_unstable" not in env.step(np.zeros(8, dtype=np.float32))[4]  # reported once

@@ -160,13 +160,15 @@ class MujocoGoalEnv(HACGoalEnv):
             # MuJoCo has reset the simulation to its initial pose: say so rather than stay silent.
             self._instabilities_seen = self._instabilities()
             info["simulation_unstable"] = True
-            warnings.warn(f"{type(self).__name__}: the simulation became unstable and was reset", stacklevel=2)
+            message = f"{type(self).__name__}: the simulation became unstable and was reset"
+            warnings.warn(message, stacklevel=2)
         return obs, reward, False, False, info
 
     def _instabilities(self) -> int:
-        w = self.data.warning
-        bad = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
-        return int(sum(w[kind].number for kind in bad))
+        """How often MuJoCo found NaN or huge values (and reset the simulation) since the last reset."""
+        kinds = mujoco.mjtWarning
+        bad = (kinds.mjWARN_BADQPOS, kinds.mjWARN_BADQVEL, kinds.mjWARN_BADQACC)
+        return int(sum(self.data.warning[kind].number for kind in bad))
 
     # --- rendering -------------------------------------------------------------------------------
     def _camera(self) -> mujoco.MjvCamera:
