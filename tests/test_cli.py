@@ -103,7 +103,7 @@ def test_runs_named_env_exp_seed_time(tmp_path):
     assert (env, exp, seed) == ("chac-PointFourRooms-v0", "hac", "0") and len(stamp) == 15
 
 
-BAD_INPUTS = [
+BAD_TRAIN_INPUTS = [
     (["--env", "NoSuchEnv-v9"], "unknown env id"),
     (["--levels", "2", "--time-scales", "10,10,10"], "one value per level"),
     (["--levels", "3"], "needs --time-scales"),
@@ -111,23 +111,52 @@ BAD_INPUTS = [
     (["--eta", "-0.1"], "--eta must lie in [0, 1]"),
     (["--eta", "high"], "--eta must be a number"),
     (["--eta", "nan"], "finite"),
+    (["--eta", "inf"], "finite"),
     (["--batch-size", "0"], "--batch-size must be positive"),
+    (["--batch-size", "12.5"], "--batch-size must be an integer"),
     (["--epochs", "-1"], "--epochs must be positive"),
+    (["--updates", "0"], "--updates must be positive"),
+    (["--test-episodes", "-3"], "must not be negative"),
     (["--hidden", "64,0"], "--hidden must be positive"),
     (["--hidden", "64,x"], "comma-separated list of integers"),
+    (["--hidden", ""], "--hidden must be positive"),
     (["--time-scales", "1,10"], "at least 2"),
     (["--levels", "5", "--time-scales", "2,2,2,2,2"], "--levels must be 1 to 4"),
+    (["--levels", "0"], "--levels must be 1 to 4"),
     (["--seed", "1.5"], "--seed must be an integer"),
     (["--config", "/no/such/file.toml"], "cannot read config file"),
     (["--device", "tpu"], "--device must be"),
     (["--no-such-option"], "unrecognized arguments"),
+    (["--eta"], "expected one argument"),
     (["--gamma", "0"], "--gamma must lie in (0, 1]"),
+    (["--gamma", "1.01"], "--gamma must lie in (0, 1]"),
     (["--random-action-prob", "2"], "must lie in [0, 1]"),
+    (["--subgoal-test-prob", "-0.5"], "must lie in [0, 1]"),
+    (["--actor-lr", "0"], "--actor-lr must be positive"),
+    (["--action-noise", "-1"], "must not be negative"),
+    (["--threads", "0"], "--threads must be positive"),
+]
+BAD_OTHER_INPUTS = [
+    (["train", "--resume", "/no/such/run"], "no run directory"),
+    (["train", "--resume", "/tmp", "--eta", "0.5"], "drop --eta"),
+    (["eval", "/no/such/run"], "no run directory"),
+    (["eval"], "required"),
+    (["eval", "/tmp", "--checkpoint", "worst"], "invalid choice"),
+    (["eval", "/tmp", "--episodes", "many"], "invalid int value"),
+    (["plot", "/no/such/sweep", "--out", "x.png"], "no such run or sweep directory"),
+    (["plot", "/tmp"], "--out"),
+    (["plot", "/tmp", "--out", "x.png", "--x", "hours"], "invalid choice"),
+    (["report", "/no/such/sweep"], "no such run or sweep directory"),
+    (["sweep", "--seeds", "a-b"], "--seeds must look like"),
+    (["sweep", "--eta", "0.5,7"], "--eta values must lie in [0, 1]"),
+    (["sweep", "--workers", "0"], "--workers must be positive"),
+    (["frobnicate"], "invalid choice"),
+    ([], "required"),
 ]
 
 
-@pytest.mark.parametrize(("args", "message"), BAD_INPUTS)
-def test_bad_input_gets_one_line_and_status_2(tmp_path, args, message):
+@pytest.mark.parametrize(("args", "message"), BAD_TRAIN_INPUTS)
+def test_bad_train_input_gets_one_line_and_status_2(tmp_path, args, message):
     result = subprocess.run(
         [sys.executable, "-m", "chac.cli", "train", "--runs-dir", str(tmp_path), *args],
         capture_output=True,
@@ -138,6 +167,20 @@ def test_bad_input_gets_one_line_and_status_2(tmp_path, args, message):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(("args", "message"), BAD_OTHER_INPUTS)
+def test_bad_input_to_other_commands_gets_one_line_and_status_2(tmp_path, args, message):
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", *args], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+def test_at_least_thirty_malformed_inputs_are_covered():
+    assert len(BAD_TRAIN_INPUTS) + len(BAD_OTHER_INPUTS) >= 30
 
 
 @pytest.mark.parametrize(

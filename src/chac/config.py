@@ -319,6 +319,9 @@ def resolve(file_values: dict[str, Any], cli_values: dict[str, Any]) -> tuple[Tr
         for name, value in values.items():
             merged[name] = value
             origin[name] = source
+    levels = merged.get("levels", TrainConfig.levels)
+    if not 1 <= levels <= 4:
+        raise ConfigError(f"--levels must be 1 to 4, got {levels}")
     # A change of level count alone drops a preset's time scales; say so rather than mismatch.
     if "levels" in merged and origin.get("time_scales") in ("preset", "default"):
         ts = merged.get("time_scales", TrainConfig.time_scales)
