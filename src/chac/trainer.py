@@ -37,7 +37,7 @@ from chac import __version__, checkpoint
 from chac.config import ConfigError, TrainConfig, load_config_file
 from chac.envs import make_hac_env
 from chac.envs.base import HACSpec
-from chac.errors import TrainingInterrupted
+from chac.errors import NonFiniteError, TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
 
@@ -314,6 +314,11 @@ class Trainer:
 
     def save_checkpoints(self, improved: bool) -> None:
         assert self.run_dir is not None
+        # Never replace a good checkpoint by one whose weights went NaN/inf in the last updates.
+        for level in self.hierarchy.levels:
+            for name, net in (("actor", level.actor), ("critic", level.critic)):
+                if not all(bool(torch.isfinite(p).all()) for p in net.parameters()):
+                    raise NonFiniteError(f"level {level.index}: non-finite {name} weights")
         directory = checkpoint.checkpoint_dir(self.run_dir)
         checkpoint.save_atomic(self.state_dict(), directory / checkpoint.LATEST)
         if improved:
