@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from chac.checkpoint import CheckpointError
-from chac.config import FIELD_TYPES, ConfigError, TrainConfig, coerce, field_docs, load_config_file
+from chac.config import FIELD_TYPES, ConfigError, Floats, TrainConfig, coerce, field_docs, load_config_file
 from chac.errors import NonFiniteError, TrainingInterrupted
 
 EXIT_USAGE = 2
@@ -30,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _format_default(value: Any) -> str:
     if isinstance(value, tuple):
-        return ",".join(map(str, value))
+        value = ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in value)
     if value == "":
         return "(empty)"
     return str(value)
@@ -56,7 +56,8 @@ def add_train_options(parser: argparse.ArgumentParser, skip: tuple[str, ...] = (
                 flag, dest=f.name, action="store_const", const=True, default=argparse.SUPPRESS, help=doc
             )
         else:
-            metavar = "N,N,..." if FIELD_TYPES[f.name] is tuple else f.name.upper()
+            kind = FIELD_TYPES[f.name]
+            metavar = {tuple: "N,N,...", Floats: "X,X,..."}.get(kind, f.name.upper())
             default = _format_default(getattr(defaults, f.name))
             parser.add_argument(
                 flag,
