@@ -13,10 +13,11 @@ from pathlib import Path
 from chac import checkpoint
 from chac.cli import main
 
-TINY = (
-    "--epochs 4 --train-episodes 8 --test-episodes 2 --pretrain-episodes 1 --min-buffer 10 --updates 20 "
-    "--batch-size 64 --time-scales 5,5 --hidden 16,16 --forward-model-hidden 16 --quiet"
-).split()
+# fmt: off
+TINY = ["--epochs", "4", "--train-episodes", "8", "--test-episodes", "2", "--pretrain-episodes", "1",
+        "--min-buffer", "10", "--updates", "20", "--batch-size", "64", "--time-scales", "5,5",
+        "--hidden", "16,16", "--forward-model-hidden", "16", "--quiet"]
+# fmt: on
 TRIALS = 10
 
 
