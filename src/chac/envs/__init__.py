@@ -70,6 +70,24 @@ PRESETS: dict[str, dict[str, Any]] = {
         "action_noise": 0.1,
         "subgoal_noise": 0.1,
     },
+    # The Fetch tasks (docs/environments.md, "Presets"): a reacher goal lies at most about 0.31 m away,
+    # 7 full actions, so 2 levels x 10 leave room to spare; Causal dependency needs a detour over the
+    # button(s) before the target (25+ actions), and 3 levels give a level whose subgoals can be
+    # "the button" and then "the target".
+    "chac/FetchReacher-v0": {
+        "levels": 2,
+        "time_scales": (10, 10),
+        "train_episodes": 100,
+        "test_episodes": 25,
+        "forward_model_hidden": (256, 256, 256),
+    },
+    "chac/CausalDependency-v0": {
+        "levels": 3,
+        "time_scales": (10, 10, 10),
+        "train_episodes": 100,
+        "test_episodes": 25,
+        "forward_model_hidden": (256, 256, 256),
+    },
 }
 """Per-environment settings that replace the defaults; the command line overrides them."""
 
@@ -78,6 +96,8 @@ _REGISTERED = {
     "chac/AntReacher-v0": "chac.envs.ant_reacher:AntReacherEnv",
     "chac/AntFourRooms-v0": "chac.envs.ant_four_rooms:AntFourRoomsEnv",
     "chac/UR5Reacher-v0": "chac.envs.ur5_reacher:UR5ReacherEnv",
+    "chac/FetchReacher-v0": "chac.envs.fetch_reacher:FetchReacherEnv",
+    "chac/CausalDependency-v0": "chac.envs.causal_dependency:CausalDependencyEnv",
 }
 for _env_id, _entry_point in _REGISTERED.items():
     if _env_id not in gym.registry:
