@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import chac.envs  # noqa: F401  (registers the ids)
+from chac.envs.coppelia_reacher import SimulatorUnreachableError
 
 ENV_IDS = sorted(i for i in gym.registry if i.startswith("chac/"))
 SETTINGS = settings(
@@ -20,7 +21,10 @@ _ENVS: dict[str, gym.Env] = {}
 
 def env_of(env_id: str) -> gym.Env:
     if env_id not in _ENVS:
-        _ENVS[env_id] = gym.make(env_id).unwrapped
+        try:
+            _ENVS[env_id] = gym.make(env_id).unwrapped
+        except SimulatorUnreachableError as e:  # CoppeliaReacher with no CoppeliaSim running
+            pytest.skip(str(e))
     return _ENVS[env_id]
 
 

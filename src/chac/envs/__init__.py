@@ -88,6 +88,21 @@ PRESETS: dict[str, dict[str, Any]] = {
         "test_episodes": 25,
         "forward_model_hidden": (256, 256, 256),
     },
+    # The 6-joint arm reachers: a goal lies at most about 0.5 m from the start tip, 10 ik actions.
+    "chac/ArmReacher-v0": {
+        "levels": 2,
+        "time_scales": (10, 10),
+        "train_episodes": 100,
+        "test_episodes": 25,
+        "forward_model_hidden": (256, 256, 256),
+    },
+    "chac/CoppeliaReacher-v0": {
+        "levels": 2,
+        "time_scales": (10, 10),
+        "train_episodes": 100,
+        "test_episodes": 25,
+        "forward_model_hidden": (256, 256, 256),
+    },
 }
 """Per-environment settings that replace the defaults; the command line overrides them."""
 
@@ -98,6 +113,8 @@ _REGISTERED = {
     "chac/UR5Reacher-v0": "chac.envs.ur5_reacher:UR5ReacherEnv",
     "chac/FetchReacher-v0": "chac.envs.fetch_reacher:FetchReacherEnv",
     "chac/CausalDependency-v0": "chac.envs.causal_dependency:CausalDependencyEnv",
+    "chac/ArmReacher-v0": "chac.envs.arm_reacher:ArmReacherEnv",
+    "chac/CoppeliaReacher-v0": "chac.envs.coppelia_reacher:CoppeliaReacherEnv",
 }
 for _env_id, _entry_point in _REGISTERED.items():
     if _env_id not in gym.registry:
