@@ -86,8 +86,8 @@ def test_reset_with_a_seed_is_deterministic(cls):
 def test_fetch_reacher_start_is_fixed_and_goals_lie_in_their_box():
     env = FetchReacherEnv()
     first, _ = env.reset(seed=0)
-    # gymnasium-robotics' FetchReach starts its gripper at about (1.342, 0.749, 0.535).
-    np.testing.assert_allclose(first["observation"][:3], [1.342, 0.749, 0.535], atol=0.03)
+    # FetchReach's layout; with our stiffer weld the gripper settles at about (1.322, 0.749, 0.535).
+    np.testing.assert_allclose(first["observation"][:3], [1.322, 0.749, 0.535], atol=0.005)
     centre = env.initial_gripper + GOAL_LIFT
     goals = []
     for _ in range(200):

@@ -3,7 +3,7 @@
 The scene (see :mod:`chac.envs.fetch_base`) is gymnasium-robotics' Fetch on its slide base at
 (0.6918, 0.7441) in front of a table (centre (1.3, 0.75), top at 0.4), the layout of that package's
 FetchReach. The gripper starts 0.2 above where gymnasium-robotics' set-up puts it (its
-``gripper_extra_height``), at about (1.342, 0.749, 0.535), the same every episode.
+``gripper_extra_height``), at about (1.322, 0.749, 0.535), the same every episode.
 
 Action (4, in [-1, 1]): dx, dy, dz of the mocap target (x 0.05 m), and the fingers (-1 closed,
 1 open). State (7): grip site xyz, the two finger positions, the two finger velocities. chac does
