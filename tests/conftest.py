@@ -104,3 +104,25 @@ def stored(level: Level) -> list[tuple]:
 @pytest.fixture
 def line_env() -> LineEnv:
     return LineEnv()
+
+
+TINY_TRAINING = {
+    "train_episodes": 3,
+    "test_episodes": 2,
+    "pretrain_episodes": 1,
+    "min_buffer": 10,
+    "updates": 2,
+    "batch_size": 16,
+    "time_scales": "5,5",
+}
+"""Options of a training run that takes a second or two (for tests of the machinery, not learning)."""
+
+
+def tiny_args(**changes: object) -> list[str]:
+    """``chac train`` options of a tiny run; a change of None drops that option."""
+    options = {**TINY_TRAINING, **changes}
+    args: list[str] = []
+    for name, value in options.items():
+        if value is not None:
+            args += ["--" + name.replace("_", "-"), str(value)]
+    return args

@@ -8,26 +8,12 @@ import sys
 import tomllib
 
 import pytest
+from conftest import tiny_args
 
 from chac.cli import main
 from chac.config import TrainConfig, field_docs
 
-TINY = [
-    "--epochs",
-    "1",
-    "--train-episodes",
-    "3",
-    "--test-episodes",
-    "2",
-    "--pretrain-episodes",
-    "1",
-    "--min-buffer",
-    "10",
-    "--updates",
-    "2",
-    "--batch-size",
-    "16",
-]
+TINY = tiny_args(epochs=1, time_scales=None)
 
 
 def test_train_writes_config_and_progress(tmp_path, capsys):

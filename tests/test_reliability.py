@@ -13,31 +13,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import tiny_args
 
 from chac import checkpoint, losses
 from chac.cli import main
 from chac.envs.point_four_rooms import PointFourRoomsEnv
 
-TINY = [
-    "--train-episodes",
-    "8",
-    "--test-episodes",
-    "2",
-    "--pretrain-episodes",
-    "1",
-    "--min-buffer",
-    "10",
-    "--updates",
-    "2",
-    "--batch-size",
-    "16",
-    "--time-scales",
-    "5,5",
-    "--hidden",
-    "16,16",
-    "--forward-model-hidden",
-    "16",
-]
+TINY = tiny_args(train_episodes=8, hidden="16,16", forward_model_hidden=16)
 
 
 def rows(run: Path) -> list[dict[str, str]]:

@@ -8,26 +8,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import tiny_args
 
 from chac.config import ConfigError
 from chac.sweep import parse_etas, parse_seeds
 
-TINY = [
-    "--train-episodes",
-    "3",
-    "--test-episodes",
-    "2",
-    "--pretrain-episodes",
-    "1",
-    "--min-buffer",
-    "10",
-    "--updates",
-    "2",
-    "--batch-size",
-    "16",
-    "--time-scales",
-    "5,5",
-]
+TINY = tiny_args()
 
 
 def sweep(sweep_dir: Path, *args: str) -> subprocess.CompletedProcess:
