@@ -182,12 +182,8 @@ class ArmReacherEnv(MujocoGoalEnv):
     def step(self, action: np.ndarray):
         if self.mode == "joint":
             return super().step(action)
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite, got {action}")
-        target = self.tip() + np.clip(action, -1.0, 1.0) * MAX_DELTA
+        action = self.checked_action(action)
+        target = self.tip() + action * MAX_DELTA
         angles = self.solve_ik(target)
         self.data.qvel[:] = (angles - self.data.qpos) / (TIMESTEP * SUBSTEPS)
         self.data.qpos[:] = angles

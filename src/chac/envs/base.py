@@ -97,6 +97,17 @@ class HACGoalEnv(gym.Env):
     def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def checked_action(self, action: np.ndarray) -> np.ndarray:
+        """The action as float64, clipped to the action space; a clear ValueError for a wrong
+        shape or a NaN/inf (which would otherwise reach the simulator)."""
+        action = np.asarray(action, dtype=np.float64)
+        space = self.action_space
+        if action.shape != space.shape:
+            raise ValueError(f"action must have shape {space.shape}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite, got {action}")
+        return np.clip(action, space.low, space.high)
+
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
     ) -> np.ndarray:

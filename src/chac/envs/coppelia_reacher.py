@@ -196,12 +196,7 @@ class CoppeliaReacherEnv(HACGoalEnv):
         return self._obs(), {"is_success": False}
 
     def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite, got {action}")
-        action = np.clip(action, -1.0, 1.0)
+        action = self.checked_action(action)
         sim = self.sim
         if self.mode == "ik":
             tip = np.array(sim.getObjectPosition(self.tip, sim.handle_world))

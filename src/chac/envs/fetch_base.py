@@ -257,13 +257,7 @@ class FetchGoalEnv(MujocoGoalEnv):
         return self._obs(), {"is_success": False}
 
     def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float64)
-        shape = self.action_space.shape
-        if action.shape != shape:
-            raise ValueError(f"action must have shape {shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite, got {action}")
-        self._apply_action(np.clip(action, self.action_space.low, self.action_space.high))
+        self._apply_action(self.checked_action(action))
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         self._after_physics()
         obs = self._obs()

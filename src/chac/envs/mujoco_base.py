@@ -145,13 +145,7 @@ class MujocoGoalEnv(HACGoalEnv):
         return self._obs(), {"is_success": False}
 
     def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float64)
-        shape = self.action_space.shape
-        if action.shape != shape:
-            raise ValueError(f"action must have shape {shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite, got {action}")
-        self.data.ctrl[:] = np.clip(action, self.action_space.low, self.action_space.high)
+        self.data.ctrl[:] = self.checked_action(action)
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         obs = self._obs()
         reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))

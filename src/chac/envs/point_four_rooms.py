@@ -130,12 +130,7 @@ class PointFourRoomsEnv(HACGoalEnv):
         return self._obs(), {"is_success": False}
 
     def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (2,):
-            raise ValueError(f"action must have shape (2,), got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite, got {action}")
-        self.position = move(self.position, np.clip(action, -1.0, 1.0) * MAX_STEP)
+        self.position = move(self.position, self.checked_action(action) * MAX_STEP)
         obs = self._obs()
         reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
         return obs, reward, False, False, {"is_success": reward == 0.0}
