@@ -110,8 +110,10 @@ def test_eta_mixing():
     assert torch.equal(mix_rewards(r_e, torch.full((3,), float("nan")), 1.0), r_e)
 
 
-def _level(eta: float) -> Level:
-    settings = LevelSettings(horizon=5, buffer_capacity=1000, eta=eta, hidden=(8,), forward_model_hidden=(8,))
+def _level(eta: float, **changes) -> Level:
+    settings = LevelSettings(
+        **changes, horizon=5, buffer_capacity=1000, eta=eta, hidden=(8,), forward_model_hidden=(8,)
+    )
     rng = np.random.default_rng(0)
     level = Level(0, 1, 1, np.zeros(1), np.ones(1), settings, torch.device("cpu"), rng)
     for i in range(300):
@@ -161,3 +163,25 @@ def test_replay_capacity_follows_the_paper():
     assert buffer_capacity(1, [27, 27], 500, 10_000_000) == 44_500
     assert buffer_capacity(0, [10, 10, 10], 500, 10_000_000) == 1_500_000
     assert buffer_capacity(0, [27, 27, 27], 500, 10_000_000) == 10_000_000  # capped
+
+
+def test_action_penalty_is_the_mean_squared_range_normalised_action():
+    from chac.losses import action_penalty
+
+    offset, half = torch.tensor([1.0, 0.0]), torch.tensor([2.0, 0.5])
+    actions = torch.tensor([[1.0, 0.0], [3.0, 0.5], [-1.0, -0.25]])
+    # normalised: (0, 0), (1, 1), (-1, -0.5) -> squares 0, 0, 1, 1, 1, 0.25 -> mean 3.25 / 6
+    assert action_penalty(actions, offset, half).item() == pytest.approx(3.25 / 6)
+
+
+def test_action_l2_keeps_the_actor_output_nearer_the_centre():
+    sizes = {}
+    for weight in (0.0, 10.0):
+        torch.manual_seed(0)
+        level = _level(eta=1.0, action_l2=weight, actor_lr=1e-2)
+        with torch.no_grad():
+            level.actor.net[-1].bias.fill_(1.0)  # off-centre, not yet saturated (tanh(1) = 0.76)
+        level.update(200, 64)
+        states, goals = torch.from_numpy(level.buffer.state[:300]), torch.from_numpy(level.buffer.goal[:300])
+        sizes[weight] = level.actor(states, goals).abs().mean().item()
+    assert sizes[10.0] < sizes[0.0] - 0.2

@@ -73,6 +73,8 @@ class TrainConfig:
     """Std of the Gaussian subgoal noise of levels above 0, as a fraction of the half-range."""
     subgoal_test_prob: float = 0.3
     """Probability that a proposed subgoal is tested (the levels below act greedily)."""
+    action_l2: float = 0.0
+    """Actor penalty on its squared range-normalised output (0: the paper's loss; baselines' HER: 1)."""
     her_goals: int = 2
     """Hindsight goals per sequence of attempts (random ones plus always the last)."""
     buffer_episodes: int = 500
@@ -157,7 +159,7 @@ class TrainConfig:
         for name in ("actor_lr", "critic_lr", "forward_model_lr"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
-        for name in ("action_noise", "subgoal_noise"):
+        for name in ("action_noise", "subgoal_noise", "action_l2"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"--{_flag(name)} must not be negative, got {getattr(self, name)}")
         # --- adapter for other goal envs ---

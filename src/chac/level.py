@@ -36,6 +36,8 @@ class LevelSettings:
     random_action_prob: float = 0.3
     noise: float = 0.2
     """Std of the Gaussian exploration noise as a fraction of each dimension's half-range."""
+    action_l2: float = 0.0
+    """Weight of the actor's penalty on its squared, range-normalised output (0: plain DDPG)."""
 
 
 class Level:
@@ -134,7 +136,12 @@ class Level:
             self.critic_optim.step()
 
             self.critic.requires_grad_(False)
-            actor_loss = losses.actor_loss(self.critic(state, goal, self.actor(state, goal)))
+            policy_action = self.actor(state, goal)
+            actor_loss = losses.actor_loss(self.critic(state, goal, policy_action))
+            if s.action_l2 > 0.0:
+                actor_loss = actor_loss + s.action_l2 * losses.action_penalty(
+                    policy_action, self.actor.offset, self.actor.half_range
+                )
             self.actor_optim.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_optim.step()

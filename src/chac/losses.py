@@ -27,6 +27,12 @@ def actor_loss(q_of_policy: torch.Tensor) -> torch.Tensor:
     return -q_of_policy.mean()
 
 
+def action_penalty(action: torch.Tensor, offset: torch.Tensor, half_range: torch.Tensor) -> torch.Tensor:
+    """Mean squared action in units of the half-range (OpenAI baselines' HER adds it to the actor
+    loss, weight 1, to keep tanh from saturating); chac adds it only when --action-l2 > 0."""
+    return (((action - offset) / half_range) ** 2).mean()
+
+
 def forward_model_loss(predicted_next: torch.Tensor, next_state: torch.Tensor) -> torch.Tensor:
     """Mean squared error of the predicted next state."""
     return F.mse_loss(predicted_next, next_state)

@@ -107,6 +107,7 @@ def build_hierarchy(
             forward_model_hidden=config.forward_model_hidden,
             random_action_prob=config.random_action_prob,
             noise=config.action_noise if i == 0 else config.subgoal_noise,
+            action_l2=config.action_l2,
         )
         goal_dim = spec.goal_dim if i == k - 1 else spec.subgoal_dim
         levels.append(Level(i, spec.state_dim, goal_dim, offset, half_range, settings, device, rng))
