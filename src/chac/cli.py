@@ -211,7 +211,7 @@ def _train(args: argparse.Namespace) -> int:
     else:
         file_values, cli_values = _train_values(given)
         config, origin = resolve(file_values, cli_values)
-        trainer = Trainer(config, origin)
+        trainer = Trainer(config)
         config = trainer.config
         preset = [f"{n}={_format_default(getattr(config, n))}" for n, o in origin.items() if o == "preset"]
         print(

@@ -190,10 +190,9 @@ class Trainer:
     same rows as an uninterrupted one.
     """
 
-    def __init__(self, config: TrainConfig, origin: dict[str, str] | None = None):
+    def __init__(self, config: TrainConfig):
         config.validate()
         self.config = config
-        self.origin = origin or {}
         self.device = resolve_device(config.device)
         torch.set_num_threads(config.threads)
         random.seed(config.seed)
