@@ -177,7 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument(
         "--ray-address", default=None, help="address of a running Ray cluster [default: start Ray locally]"
     )
-    add_train_options(sweep, skip=("eta", "seed", "run_dir", "runs_dir", "quiet", "threads"))
+    per_run = ("eta", "seed", "run_dir", "runs_dir", "quiet", "threads", "update_threads")
+    add_train_options(sweep, skip=per_run)
     return parser
 
 

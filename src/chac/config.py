@@ -88,7 +88,9 @@ class TrainConfig:
     device: str = "cpu"
     """Torch device: cpu, cuda, cuda:N, or auto (cuda where available)."""
     threads: int = 1
-    """Torch CPU threads (1 is fastest while the simulator shares the cores)."""
+    """Torch intra-op CPU threads (1: fastest for these small networks; other values change the low bits)."""
+    update_threads: int = 0
+    """Levels updated side by side after each episode (0: one thread per level, at most the cores)."""
     runs_dir: str = "runs"
     """Folder under which each run gets its own directory."""
     run_dir: str = ""
@@ -142,7 +144,7 @@ class TrainConfig:
         ):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
-        for name in ("test_episodes", "pretrain_episodes", "min_buffer"):
+        for name in ("test_episodes", "pretrain_episodes", "min_buffer", "update_threads"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"--{_flag(name)} must not be negative, got {getattr(self, name)}")
         for name in ("time_scales", "hidden", "forward_model_hidden"):

@@ -13,7 +13,7 @@ import torch
 from chac import losses
 from chac.curiosity import CuriosityNormaliser, mix_rewards
 from chac.errors import NonFiniteError
-from chac.networks import Actor, Critic, ForwardModel
+from chac.networks import Actor, Critic, ForwardModel, surprise
 from chac.replay_buffer import ReplayBuffer
 from chac.transitions import Transition
 
@@ -88,10 +88,13 @@ class Level:
         """Greedy action, or (when exploring) a random one or a noisy one, within the bounds."""
         if explore and self.rng.random() < self.settings.random_action_prob:
             return self.rng.uniform(self.action_low, self.action_high)
-        with torch.inference_mode():
-            s = torch.as_tensor(state, dtype=torch.float32, device=self.device)
-            g = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
-            action = self.actor(s, g).cpu().numpy().astype(np.float64)
+        if self.device.type == "cpu":
+            action = self.actor.act(state, goal)
+        else:
+            with torch.inference_mode():
+                s = torch.as_tensor(state, dtype=torch.float32, device=self.device)
+                g = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
+                action = self.actor(s, g).cpu().numpy().astype(np.float64)
         if explore:
             action = action + self.rng.normal(0.0, self.settings.noise * self.action_half_range)
             action = np.clip(action, self.action_low, self.action_high)
@@ -102,26 +105,42 @@ class Level:
         self.buffer.add(t.state, t.action, t.reward, t.next_state, t.goal, t.done)
 
     # --- learning ----------------------------------------------------------------------------
-    def update(self, n_updates: int, batch_size: int) -> dict[str, float]:
+    def draw_batches(self, n_updates: int, batch_size: int) -> np.ndarray:
+        """The replay indices of ``n_updates`` batches, shape (n_updates, batch_size).
+
+        Drawn from the shared generator before any update runs, one batch after the other as a
+        sequential loop would, so that levels can then update side by side (see
+        :meth:`chac.trainer.Trainer.update_levels`) with the same results.
+        """
+        if n_updates <= 0:
+            return np.empty((0, batch_size), dtype=np.int64)
+        return np.stack([self.buffer.sample_indices(batch_size, self.rng) for _ in range(n_updates)])
+
+    def update(self, n_updates: int, batch_size: int, batches: np.ndarray | None = None) -> dict[str, float]:
         """``n_updates`` gradient steps (critic, actor, forward model) on uniform batches.
 
         Curiosity is computed for each sampled batch from the forward model as it is before that
         batch's update, folded into the min/max history, normalised and mixed with eta.
+        ``batches`` are indices from :meth:`draw_batches` (drawn here when not given).
         """
+        if batches is None:
+            batches = self.draw_batches(n_updates, batch_size)
         s = self.settings
         sums = torch.zeros(5, device=self.device)
         curiosity_min, curiosity_max = float("inf"), float("-inf")
-        for _ in range(n_updates):
-            b = self.buffer.sample(batch_size, self.rng)
+        n_updates = len(batches)
+        for idx in batches:
+            b = self.buffer.gather(idx)
             state, action, reward, next_state, goal, done = (
                 torch.from_numpy(x).to(self.device)
                 for x in (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
             )
             if self.curious:
                 assert self.forward_model is not None
-                with torch.no_grad():
-                    err = self.forward_model.prediction_error(state, action, next_state)
-                r_c = self.normaliser(err)
+                # The forward model is not changed by the critic's and actor's updates, so this one
+                # prediction serves both the curiosity of the batch and, later, the model's own loss.
+                predicted_next = self.forward_model(state, action)
+                r_c = self.normaliser(surprise(predicted_next.detach(), next_state))
                 reward = mix_rewards(reward, r_c, s.eta)
                 curiosity_min = min(curiosity_min, float(r_c.min()))
                 curiosity_max = max(curiosity_max, float(r_c.max()))
@@ -150,7 +169,7 @@ class Level:
             stats = [q.detach().mean(), critic_loss.detach(), actor_loss.detach()]
             if self.curious:
                 assert self.forward_model is not None
-                fm_loss = losses.forward_model_loss(self.forward_model(state, action), next_state)
+                fm_loss = losses.forward_model_loss(predicted_next, next_state)
                 self.forward_model_optim.zero_grad(set_to_none=True)
                 fm_loss.backward()
                 self.forward_model_optim.step()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -41,9 +42,25 @@ class Actor(nn.Module):
         self.net = mlp(state_dim + goal_dim, hidden, offset.shape[0])
         self.register_buffer("offset", offset.clone().float())
         self.register_buffer("half_range", half_range.clone().float())
+        self._linears = tuple(m for m in self.net if isinstance(m, nn.Linear))
 
     def forward(self, state: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(torch.cat([state, goal], dim=-1))) * self.half_range + self.offset
+
+    @torch.inference_mode()
+    def act(self, state: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """:meth:`forward` for one (state, goal) on the CPU, as float64 numpy.
+
+        The same kernels as ``forward`` on a 1-D input (bitwise equal, tested), called directly
+        and in place: the acting path runs once per primitive action, where the module calls of
+        ``forward`` cost three times as much as the arithmetic.
+        """
+        x = torch.from_numpy(np.concatenate((state, goal)).astype(np.float32))
+        *hidden, head = self._linears
+        for layer in hidden:
+            x = torch.addmv(layer.bias, layer.weight, x).relu_()
+        x = torch.addmv(head.bias, head.weight, x).tanh_().mul_(self.half_range).add_(self.offset)
+        return x.numpy().astype(np.float64)
 
 
 def q_bias(horizon: int, q_init: float = Q_INIT) -> float:
@@ -96,4 +113,9 @@ class ForwardModel(nn.Module):
         self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor
     ) -> torch.Tensor:
         """Per-transition raw surprise: mean over state dims of (s' - f(s, a))^2 / 2."""
-        return ((next_state - self(state, action)) ** 2).mean(dim=-1) / 2.0
+        return surprise(self(state, action), next_state)
+
+
+def surprise(predicted_next: torch.Tensor, next_state: torch.Tensor) -> torch.Tensor:
+    """Per-transition raw surprise of a forward model's prediction: mean of (s' - f(s, a))^2 / 2."""
+    return ((next_state - predicted_next) ** 2).mean(dim=-1) / 2.0

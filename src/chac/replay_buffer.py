@@ -60,11 +60,14 @@ class ReplayBuffer:
         self.cursor = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
-        """``batch_size`` transitions drawn uniformly with replacement."""
+    def sample_indices(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
+        """``batch_size`` indices drawn uniformly with replacement from the filled part."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = rng.integers(0, self.size, size=batch_size)
+        return rng.integers(0, self.size, size=batch_size)
+
+    def gather(self, idx: np.ndarray) -> Batch:
+        """The transitions at ``idx`` (copies)."""
         return Batch(
             self.state[idx],
             self.action[idx],
@@ -73,6 +76,10 @@ class ReplayBuffer:
             self.goal[idx],
             self.done[idx],
         )
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """``batch_size`` transitions drawn uniformly with replacement."""
+        return self.gather(self.sample_indices(batch_size, rng))
 
     def state_dict(self) -> dict[str, torch.Tensor | int]:
         """The filled part of the buffer and its cursor, as tensors (for checkpoints)."""

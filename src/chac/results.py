@@ -12,7 +12,9 @@ from typing import Any
 
 from chac.config import ConfigError
 
-IGNORED_KEYS = {"seed", "run_dir", "runs_dir", "quiet", "device", "threads", "exp_name", "epochs"}
+IGNORED_KEYS = {
+    "seed", "run_dir", "runs_dir", "quiet", "device", "threads", "update_threads", "exp_name", "epochs"
+}
 """Config keys that do not make a configuration different (seeds are averaged over)."""
 
 

@@ -73,7 +73,9 @@ def plan(
         for seed in seeds:
             config, _ = resolve(file_values, {**cli_values, "eta": eta, "seed": seed})
             name = f"{config.env.replace('/', '-')}__{config.experiment()}__{seed}"
-            configs.append(dataclasses.replace(config, run_dir=str(sweep_dir / name), quiet=True, threads=1))
+            # One core per run: a sweep fills the cores with runs rather than with one run's levels.
+            one_core = {"threads": 1, "update_threads": 1}
+            configs.append(dataclasses.replace(config, run_dir=str(sweep_dir / name), quiet=True, **one_core))
     return configs
 
 

@@ -23,6 +23,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -80,6 +81,20 @@ def buffer_capacity(level: int, time_scales: list[int], episodes: int, cap: int)
     per_sequence = 3 * horizon + (int(0.3 * horizon) if level > 0 else 0)
     sequences = math.prod(time_scales[level + 1 :])
     return int(min(per_sequence * sequences * episodes, cap))
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def update_workers(config: TrainConfig) -> int:
+    """How many levels update side by side: ``update_threads``, or (0) one per level up to the cores."""
+    wanted = config.update_threads or available_cores()
+    return max(1, min(wanted, config.levels))
 
 
 def build_hierarchy(
@@ -202,6 +217,8 @@ class Trainer:
         # Test episodes run in an env of their own, reseeded every epoch (see test_seed).
         self.test_env, _ = make_hac_env(config)
         self.hierarchy = build_hierarchy(config, self.spec, self.device, self.rng)
+        workers = update_workers(config)
+        self._update_pool = ThreadPoolExecutor(workers, "chac-update") if workers > 1 else None
         self.columns = metric_columns(config.levels)
         self.epoch = 0
         self.episodes = 0
@@ -230,13 +247,31 @@ class Trainer:
         self.env_steps += result.steps
         if self.episodes <= self.config.pretrain_episodes:
             return result, None
-        stats = []
-        for level in self.hierarchy.levels:
-            if len(level.buffer) > self.config.min_buffer:
-                stats.append(level.update(self.config.updates, self.config.batch_size))
-            else:
-                stats.append({})
-        return result, stats
+        return result, self.update_levels()
+
+    def update_levels(self) -> list[dict[str, float]]:
+        """After an episode, ``updates`` gradient steps for every level whose replay is big enough.
+
+        The levels' networks and replays are disjoint, so they update side by side on threads
+        (torch releases the GIL in its kernels). All batches are drawn first, level by level, from
+        the one shared generator, so the results are those of updating the levels one after the other.
+        """
+        c = self.config
+        levels = self.hierarchy.levels
+        batches = [
+            level.draw_batches(c.updates, c.batch_size) if len(level.buffer) > c.min_buffer else None
+            for level in levels
+        ]
+        jobs = [(level, b) for level, b in zip(levels, batches, strict=True) if b is not None]
+
+        def run(job: tuple[Level, np.ndarray]) -> dict[str, float]:
+            return job[0].update(c.updates, c.batch_size, job[1])
+
+        if self._update_pool is not None and len(jobs) > 1:
+            done = iter(list(self._update_pool.map(run, jobs)))
+        else:
+            done = iter([run(job) for job in jobs])
+        return [next(done) if b is not None else {} for b in batches]
 
     def test_episodes(self, epoch: int, n: int) -> list[EpisodeResult]:
         """``n`` greedy episodes from the test env seeded for ``epoch``."""

@@ -1,0 +1,150 @@
+"""The speed work changes nothing that is computed: each fast path against the plain one, bitwise."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from chac import losses
+from chac.config import TrainConfig
+from chac.level import Level, LevelSettings
+from chac.networks import Actor
+from chac.sweep import plan
+from chac.trainer import Trainer, update_workers
+
+
+def test_actor_act_is_bitwise_forward():
+    torch.manual_seed(0)
+    actor = Actor(29, 5, torch.linspace(-1, 1, 8), torch.linspace(0.5, 2, 8))
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        state, goal = rng.normal(size=29) * 3, rng.normal(size=5)
+        with torch.no_grad():
+            plain = actor(torch.from_numpy(state).float(), torch.from_numpy(goal).float())
+        fast = actor.act(state, goal)
+        assert fast.dtype == np.float64
+        np.testing.assert_array_equal(fast, plain.numpy().astype(np.float64))
+
+
+def _filled_level(eta: float, seed: int = 0) -> Level:
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    settings = LevelSettings(horizon=10, buffer_capacity=2000, eta=eta, forward_model_hidden=(64, 64))
+    level = Level(0, 6, 3, np.zeros(2), np.ones(2), settings, torch.device("cpu"), rng)
+    for _ in range(1500):
+        reward = float(rng.random() < 0.2) - 1.0
+        state, action = rng.normal(size=6), rng.uniform(-1, 1, 2)
+        next_state, goal = rng.normal(size=6), rng.normal(size=3)
+        level.buffer.add(state, action, reward, next_state, goal, reward == 0)
+    return level
+
+
+def _plain_update(level: Level, n_updates: int, batch_size: int) -> None:
+    """The textbook loop chac ran before the speed work: sample, a separate no-grad forward-model
+    prediction for the curiosity, critic, actor, then the forward model's own forward and update."""
+    s = level.settings
+    for _ in range(n_updates):
+        b = level.buffer.sample(batch_size, level.rng)
+        state, action, reward, next_state, goal, done = (
+            torch.from_numpy(x) for x in (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
+        )
+        if level.curious:
+            with torch.no_grad():
+                err = level.forward_model.prediction_error(state, action, next_state)
+            reward = s.eta * reward + (1 - s.eta) * level.normaliser(err)
+        with torch.no_grad():
+            next_q = level.critic(next_state, goal, level.actor(next_state, goal))
+            target = losses.critic_target(reward, next_q, done, s.gamma, s.horizon)
+        critic_loss = losses.critic_loss(level.critic(state, goal, action), target)
+        level.critic_optim.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        level.critic_optim.step()
+        level.critic.requires_grad_(False)
+        actor_loss = losses.actor_loss(level.critic(state, goal, level.actor(state, goal)))
+        level.actor_optim.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        level.actor_optim.step()
+        level.critic.requires_grad_(True)
+        if level.curious:
+            fm_loss = losses.forward_model_loss(level.forward_model(state, action), next_state)
+            level.forward_model_optim.zero_grad(set_to_none=True)
+            fm_loss.backward()
+            level.forward_model_optim.step()
+
+
+def _weights(level: Level) -> list[torch.Tensor]:
+    nets = [level.actor, level.critic] + ([level.forward_model] if level.forward_model else [])
+    return [p.detach().clone() for net in nets for p in net.parameters()]
+
+
+@pytest.mark.parametrize("eta", [0.5, 1.0])
+def test_level_update_is_bitwise_the_plain_loop(eta):
+    fast, plain = _filled_level(eta), _filled_level(eta)
+    fast.update(12, 64)
+    _plain_update(plain, 12, 64)
+    for a, b in zip(_weights(fast), _weights(plain), strict=True):
+        assert torch.equal(a, b)
+    history = [(n.err_min, n.err_max) for n in (fast.normaliser, plain.normaliser)]
+    assert history[0] == history[1]
+    assert fast.rng.bit_generator.state == plain.rng.bit_generator.state
+
+
+def test_pre_drawn_batches_are_what_update_would_draw():
+    a, b = _filled_level(1.0), _filled_level(1.0)
+    batches = a.draw_batches(5, 32)
+    assert batches.shape == (5, 32)
+    a.update(5, 32, batches)
+    b.update(5, 32)
+    for x, y in zip(_weights(a), _weights(b), strict=True):
+        assert torch.equal(x, y)
+    assert a.draw_batches(0, 32).shape == (0, 32)
+
+
+def _config(tmp_path, **overrides) -> TrainConfig:
+    values = dict(
+        env="chac/PointFourRooms-v0",
+        levels=2,
+        time_scales=(6, 6),
+        epochs=1,
+        train_episodes=4,
+        test_episodes=2,
+        pretrain_episodes=1,
+        min_buffer=20,
+        updates=6,
+        batch_size=32,
+        forward_model_hidden=(32, 32),
+        runs_dir=str(tmp_path),
+        quiet=True,
+    )
+    values.update(overrides)
+    return TrainConfig(**values)
+
+
+@pytest.mark.parametrize("eta", [0.5, 1.0])
+def test_levels_updating_side_by_side_give_the_same_run(tmp_path, eta):
+    runs = {}
+    for threads in (1, 2):
+        config = _config(tmp_path / str(threads), eta=eta, update_threads=threads)
+        trainer = Trainer(config)
+        assert (trainer._update_pool is not None) == (threads == 2)
+        rows = trainer.train()
+        weights = [w for level in trainer.hierarchy.levels for w in _weights(level)]
+        runs[threads] = ([{k: v for k, v in r.items() if k != "wall_time"} for r in rows], weights)
+    np.testing.assert_equal(runs[1][0], runs[2][0])  # NaN (no curiosity at eta 1) equals NaN here
+    for a, b in zip(runs[1][1], runs[2][1], strict=True):
+        assert torch.equal(a, b)
+
+
+def test_update_workers(tmp_path):
+    config = _config(tmp_path)
+    assert update_workers(dataclasses.replace(config, update_threads=1)) == 1
+    assert update_workers(dataclasses.replace(config, update_threads=8)) == 2  # never more than the levels
+    assert 1 <= update_workers(config) <= 2
+
+
+def test_sweep_runs_use_one_core_each(tmp_path):
+    configs = plan(tmp_path, [0.5, 1.0], [0, 1], {}, {"env": "chac/PointFourRooms-v0"})
+    assert {(c.threads, c.update_threads) for c in configs} == {(1, 1)}
