@@ -1,0 +1,180 @@
+"""Target 2: chac against Stable-Baselines3 DDPG + HerReplayBuffer at matched work.
+
+Both learn ``chac/AntFourRooms-v0`` with one flat goal-conditioned DDPG learner: episodes of H
+primitive actions, actor and critic 3x64, batch 1024, 40 gradient steps after every episode,
+Gaussian action noise 0.2 of the half-range, gamma 0.98, learning rate 1e-3, hindsight goals
+("future", 2 per transition), the same replay capacity. chac runs as ``--levels 1 --time-scales H
+--eta 1``; SB3 as ``DDPG("MultiInputPolicy", net_arch=[64, 64, 64], train_freq=(1, "episode"),
+gradient_steps=40)`` on the env under a ``TimeLimit`` of H.
+
+Each measurement runs in a fresh interpreter: 2 warm-up episodes, then ``--episodes`` timed ones.
+SB3 is measured with one torch thread and with torch's default (all cores), and chac is compared
+with the faster. Prints one JSON line per H with the seconds per episode, the physics floor per
+episode, and ``ratio`` = chac / SB3 (target: at most 0.5).
+
+Needs the ``bench`` extra (``pip install -c constraints.txt -e ".[bench]"``).
+
+Usage: ``python benchmarks/peer_sb3.py [--horizons 50,100,729] [--episodes 10]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+
+ENV_ID = "chac/AntFourRooms-v0"
+BUFFER_EPISODES = 500
+
+
+def chac_worker(horizon: int, episodes: int, seed: int) -> dict[str, float]:
+    import tempfile
+
+    from chac.config import resolve
+    from chac.trainer import Trainer
+
+    with tempfile.TemporaryDirectory() as runs_dir:
+        config, _ = resolve(
+            {},
+            {
+                "env": ENV_ID,
+                "levels": 1,
+                "time_scales": (horizon,),
+                "eta": 1.0,
+                "seed": seed,
+                "pretrain_episodes": 0,
+                "her_goals": 2,
+                "runs_dir": runs_dir,
+                "quiet": True,
+            },
+        )
+        trainer = Trainer(config)
+        for _ in range(2):
+            trainer.train_episode()
+        steps = trainer.env_steps
+        start = time.perf_counter()
+        for _ in range(episodes):
+            trainer.train_episode()
+        elapsed = time.perf_counter() - start
+    return {"per_episode_s": elapsed / episodes, "steps_per_episode": (trainer.env_steps - steps) / episodes}
+
+
+def sb3_worker(horizon: int, episodes: int, seed: int, threads: int) -> dict[str, float]:
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from stable_baselines3 import DDPG, HerReplayBuffer
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from chac.envs import make_env
+    from chac.trainer import buffer_capacity
+
+    if threads > 0:
+        torch.set_num_threads(threads)
+    env = gym.wrappers.TimeLimit(make_env(ENV_ID), max_episode_steps=horizon)
+    space = env.action_space
+    half_range = (space.high - space.low) / 2
+
+    model = DDPG(
+        "MultiInputPolicy",
+        env,
+        learning_rate=1e-3,
+        buffer_size=buffer_capacity(0, [horizon], BUFFER_EPISODES, 10_000_000),
+        learning_starts=horizon,
+        batch_size=1024,
+        gamma=0.98,
+        train_freq=(1, "episode"),
+        gradient_steps=40,
+        action_noise=NormalActionNoise(np.zeros(space.shape), 0.2 * half_range),
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": 2, "goal_selection_strategy": "future"},
+        policy_kwargs={"net_arch": [64, 64, 64]},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    model.learn(2 * horizon)
+    steps = model.num_timesteps
+    start = time.perf_counter()
+    model.learn(episodes * horizon, reset_num_timesteps=False)
+    elapsed = time.perf_counter() - start
+    done = model.num_timesteps - steps
+    return {
+        "per_episode_s": elapsed / (done / horizon),
+        "steps_per_episode": float(horizon),
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+def physics_per_episode(horizon: int, seed: int) -> float:
+    from floors import physics_floor
+
+    from chac.envs import make_env
+
+    return physics_floor(make_env(ENV_ID), [horizon] * 3, seed=seed) / 3
+
+
+def measure(kind: str, horizon: int, episodes: int, seed: int) -> dict[str, float]:
+    """One measurement in a fresh interpreter (its own torch threads and allocator)."""
+    command = [sys.executable, __file__, "--worker", kind, "--horizons", str(horizon)]
+    command += ["--episodes", str(episodes), "--seed", str(seed)]
+    out = subprocess.run(command, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise SystemExit(f"{kind} worker failed: {out.stderr.strip().splitlines()[-1]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--horizons", default="50,100,729", help="episode lengths H (default 50,100,729)")
+    parser.add_argument("--episodes", type=int, default=10, help="timed episodes per measurement")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--worker", choices=["chac", "sb3-1", "sb3-default", "physics"], help=argparse.SUPPRESS
+    )
+    args = parser.parse_args()
+    horizons = [int(h) for h in args.horizons.split(",")]
+    if args.worker:
+        h = horizons[0]
+        if args.worker == "chac":
+            result = chac_worker(h, args.episodes, args.seed)
+        elif args.worker == "physics":
+            result = {"per_episode_s": physics_per_episode(h, args.seed)}
+        else:
+            result = sb3_worker(h, args.episodes, args.seed, 1 if args.worker == "sb3-1" else 0)
+        print(json.dumps(result), flush=True)
+        return
+
+    import stable_baselines3
+    from floors import machine
+
+    for h in horizons:
+        chac = measure("chac", h, args.episodes, args.seed)
+        sb3 = {kind: measure(kind, h, args.episodes, args.seed) for kind in ("sb3-1", "sb3-default")}
+        best = min(sb3.values(), key=lambda r: r["per_episode_s"])
+        physics = measure("physics", h, args.episodes, args.seed)["per_episode_s"]
+        row = {
+            "benchmark": "peer_sb3",
+            "env": ENV_ID,
+            "horizon": h,
+            "episodes": args.episodes,
+            "chac_per_episode_s": round(chac["per_episode_s"], 4),
+            "chac_steps_per_episode": chac["steps_per_episode"],
+            "sb3_per_episode_s": {k: round(v["per_episode_s"], 4) for k, v in sb3.items()},
+            "sb3_best_threads": best["torch_threads"],
+            "physics_floor_per_episode_s": round(physics, 4),
+            "ratio": round(chac["per_episode_s"] / best["per_episode_s"], 3),
+            "ratio_without_physics": round(
+                (chac["per_episode_s"] - physics) / (best["per_episode_s"] - physics), 3
+            ),
+            "target": 0.5,
+            "stable_baselines3": stable_baselines3.__version__,
+            **machine(),
+        }
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
