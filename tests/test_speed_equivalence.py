@@ -148,3 +148,29 @@ def test_update_workers(tmp_path):
 def test_sweep_runs_use_one_core_each(tmp_path):
     configs = plan(tmp_path, [0.5, 1.0], [0, 1], {}, {"env": "chac/PointFourRooms-v0"})
     assert {(c.threads, c.update_threads) for c in configs} == {(1, 1)}
+
+
+def test_full_replay_round_trips_without_copies(tmp_path):
+    from chac.replay_buffer import ReplayBuffer
+
+    rng = np.random.default_rng(0)
+    buffer = ReplayBuffer(50, 3, 2, 1)
+    for i in range(60):  # wraps around: full, cursor at 10
+        buffer.add(rng.normal(size=3), rng.normal(size=2), -1.0, rng.normal(size=3), [i], i % 7 == 0)
+    state = buffer.state_dict()
+    assert np.shares_memory(state["state"].numpy(), buffer.state)  # no second copy while saving
+    torch.save(state, tmp_path / "replay.pt")
+    loaded = ReplayBuffer(50, 3, 2, 1)
+    loaded.load_state_dict(torch.load(tmp_path / "replay.pt", weights_only=True))
+    for name in ("state", "action", "reward", "next_state", "goal", "done"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(buffer, name))
+        assert getattr(loaded, name).dtype == np.float32
+    assert (loaded.size, loaded.cursor) == (50, 10)
+    for target in (buffer, loaded):  # the adopted arrays keep working as the ring
+        target.add(np.ones(3), np.ones(2), 0.0, np.ones(3), [99], True)
+    np.testing.assert_array_equal(loaded.goal, buffer.goal)
+    assert loaded.goal[10, 0] == 99
+
+    partial = ReplayBuffer(50, 3, 2, 1)
+    partial.add(np.ones(3), np.ones(2), -1.0, np.ones(3), [1], False)
+    assert not np.shares_memory(partial.state_dict()["state"].numpy(), partial.state)

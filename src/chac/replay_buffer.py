@@ -82,9 +82,18 @@ class ReplayBuffer:
         return self.gather(self.sample_indices(batch_size, rng))
 
     def state_dict(self) -> dict[str, torch.Tensor | int]:
-        """The filled part of the buffer and its cursor, as tensors (for checkpoints)."""
+        """The filled part of the buffer and its cursor, as tensors (for checkpoints).
+
+        A full buffer (the usual state of a long run) is shared, not copied: a copy would double
+        the run's largest allocation while the checkpoint is written. Save the result before the
+        buffer changes again.
+        """
         n = self.size
-        arrays = {name: torch.from_numpy(getattr(self, name)[:n].copy()) for name in _FIELDS}
+        full = n == self.capacity
+        arrays = {}
+        for name in _FIELDS:
+            array = getattr(self, name)
+            arrays[name] = torch.from_numpy(array if full else array[:n].copy())
         return {**arrays, "size": n, "cursor": self.cursor, "capacity": self.capacity}
 
     def load_state_dict(self, state: dict[str, torch.Tensor | int]) -> None:
@@ -99,7 +108,10 @@ class ReplayBuffer:
             if saved.shape[1:] != array.shape[1:]:
                 raise ValueError(f"replay {name} has shape {saved.shape[1:]} in the checkpoint, "
                                  f"{array.shape[1:]} configured")
-            array[:n] = saved
+            if n == self.capacity and saved.dtype == array.dtype:
+                setattr(self, name, saved)  # adopt the loaded full array rather than hold two copies
+            else:
+                array[:n] = saved
         self.size = n
         self.cursor = int(state["cursor"])
 
