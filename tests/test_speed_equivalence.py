@@ -174,3 +174,28 @@ def test_full_replay_round_trips_without_copies(tmp_path):
     partial = ReplayBuffer(50, 3, 2, 1)
     partial.add(np.ones(3), np.ones(2), -1.0, np.ones(3), [1], False)
     assert not np.shares_memory(partial.state_dict()["state"].numpy(), partial.state)
+
+
+def test_side_by_side_choice_keeps_the_faster_way():
+    from chac.trainer import SideBySideChoice
+
+    for threaded_s, expected in ((0.5, True), (2.0, False)):
+        choice = SideBySideChoice(trials=2)
+        for _ in range(4):
+            way = choice.next_round()
+            choice.record(way, threaded_s if way else 1.0)
+        assert choice.decided is expected
+        assert all(choice.next_round() is expected for _ in range(3))
+    assert SideBySideChoice(decided=True).next_round() is True
+
+
+def test_automatic_side_by_side_gives_the_same_run(tmp_path):
+    runs = []
+    for threads in (0, 1):
+        trainer = Trainer(_config(tmp_path / str(threads), update_threads=threads, train_episodes=10))
+        trainer.train()
+        runs.append([w for level in trainer.hierarchy.levels for w in _weights(level)])
+        if threads == 0 and trainer._update_pool is not None:
+            assert trainer._side_by_side.decided is not None  # it chose within the run
+    for a, b in zip(*runs, strict=True):
+        assert torch.equal(a, b)

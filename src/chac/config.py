@@ -90,7 +90,7 @@ class TrainConfig:
     threads: int = 1
     """Torch intra-op CPU threads (1: fastest for these small networks; other values change the low bits)."""
     update_threads: int = 0
-    """Levels updated side by side after each episode (0: one thread per level, at most the cores)."""
+    """Levels updated side by side after each episode (0: one thread per level up to the cores, if faster)."""
     runs_dir: str = "runs"
     """Folder under which each run gets its own directory."""
     run_dir: str = ""

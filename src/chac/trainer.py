@@ -97,6 +97,35 @@ def update_workers(config: TrainConfig) -> int:
     return max(1, min(wanted, config.levels))
 
 
+@dataclass
+class SideBySideChoice:
+    """Whether levels update side by side, chosen by timing (``update_threads`` 0).
+
+    Threads pay off for big updates (batch 1024, a 3x256 forward model: 1.4x on two cores) but
+    lose to the GIL on small ones (batch 256, 64-wide networks), so the first rounds with several
+    levels to update alternate between the two ways, and the faster is kept for the rest of the
+    run. Both give the same numbers; only the speed depends on the choice.
+    """
+
+    decided: bool | None = None
+    """True or False once chosen (or when fixed by update_threads > 1)."""
+    trials: int = 3
+    """Rounds timed each way before choosing."""
+    seconds: dict[bool, list[float]] = field(default_factory=lambda: {False: [], True: []})
+
+    def next_round(self) -> bool:
+        if self.decided is not None:
+            return self.decided
+        return len(self.seconds[True]) < len(self.seconds[False])
+
+    def record(self, side_by_side: bool, seconds: float) -> None:
+        if self.decided is not None:
+            return
+        self.seconds[side_by_side].append(seconds)
+        if min(len(v) for v in self.seconds.values()) >= self.trials:
+            self.decided = min(self.seconds[True]) < min(self.seconds[False])
+
+
 def build_hierarchy(
     config: TrainConfig, spec: HACSpec, device: torch.device, rng: np.random.Generator
 ) -> Hierarchy:
@@ -219,6 +248,7 @@ class Trainer:
         self.hierarchy = build_hierarchy(config, self.spec, self.device, self.rng)
         workers = update_workers(config)
         self._update_pool = ThreadPoolExecutor(workers, "chac-update") if workers > 1 else None
+        self._side_by_side = SideBySideChoice(decided=True if config.update_threads > 1 else None)
         self.columns = metric_columns(config.levels)
         self.epoch = 0
         self.episodes = 0
@@ -268,7 +298,11 @@ class Trainer:
             return job[0].update(c.updates, c.batch_size, job[1])
 
         if self._update_pool is not None and len(jobs) > 1:
-            done = iter(list(self._update_pool.map(run, jobs)))
+            side_by_side = self._side_by_side.next_round()
+            start = time.perf_counter()
+            results = list(self._update_pool.map(run, jobs)) if side_by_side else [run(job) for job in jobs]
+            done = iter(results)
+            self._side_by_side.record(side_by_side, time.perf_counter() - start)
         else:
             done = iter([run(job) for job in jobs])
         return [next(done) if b is not None else {} for b in batches]
