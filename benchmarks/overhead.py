@@ -9,8 +9,9 @@ level as the run did, with the same shapes. Prints one JSON line:
 
 - ``run_s``: wall time of ``Trainer.train()``;
 - ``physics_floor_s``, ``update_floor_s`` and ``overhead_ratio`` = run_s / (sum of the floors);
-- ``profile``: where the run's time went: physics (its floor: env.step adds nothing measurable
-  around mj_step, see env_speed.py), the updates (timed in the run) and everything else.
+- ``profile``: where the run's time went: physics (its floor), the updates (timed in the run),
+  everything else, and ``env_step_in_run_s``, the time the run spent in env.step (physics plus
+  the env's Python, timed in the run: more than the floor when the updates leave the caches cold).
 
 ``--pretrain-episodes`` is 0 by default so that every episode of the short run is followed by
 updates (the paper's 30 pretraining episodes would leave a 20-episode run without any).
@@ -42,6 +43,17 @@ class TimedTrainer(Trainer):
         """Primitive actions of every episode, training and test."""
         self.updates_done = [0] * config.levels
         self.update_s = 0.0
+        self.env_step_s = 0.0
+        """Time inside the hierarchy's env steps (env.step: physics plus the env's own Python)."""
+        env_step = self.hierarchy._env_step
+
+        def timed_env_step(action):
+            start = time.perf_counter()
+            state = env_step(action)
+            self.env_step_s += time.perf_counter() - start
+            return state
+
+        self.hierarchy._env_step = timed_env_step
 
     def update_levels(self) -> list[dict[str, float]]:
         start = time.perf_counter()
@@ -138,6 +150,7 @@ def main() -> None:
                 "profile": {
                     "physics_s": round(physics_s, 3),
                     "updates_s": round(trainer.update_s, 3),
+                    "env_step_in_run_s": round(trainer.env_step_s, 3),
                     "everything_else_s": round(other, 3),
                     "per_action_other_us": round(other / actions * 1e6, 1),
                 },

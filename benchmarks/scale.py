@@ -10,8 +10,8 @@ Memory: in a fresh interpreter, a trainer with the paper's replay capacities (50
 per level, see ``chac.trainer.buffer_capacity``) whose replays are then filled to capacity, one
 training episode with updates, and a checkpoint. One JSON line: each level's capacity and bytes
 per transition (float32 s, a, r, s', g, done), the replay bytes, and the process's resident memory
-(peak, from ``getrusage``) after start-up, after filling and after the checkpoint; then, in another
-fresh interpreter, the peak of resuming that run from its checkpoint.
+after start-up, after filling and after the checkpoint, and its peak (``getrusage``); then, in
+another fresh interpreter, the same after resuming that run from its checkpoint.
 
 Usage: ``python benchmarks/scale.py [--episodes 4] [--skip-memory]``
 """
@@ -92,17 +92,28 @@ def rss_mib() -> float:
     return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
 
+def rss_now_mib() -> float:
+    """Resident memory of this process now (Linux)."""
+    with open("/proc/self/statm") as f:
+        return round(int(f.read().split()[1]) * resource.getpagesize() / 2**20, 1)
+
+
 def resume_worker(run_dir: str) -> dict[str, object]:
     """Peak memory of resuming the run the memory worker checkpointed."""
     start = time.perf_counter()
-    Trainer.resume(run_dir)
-    return {"peak_rss_after_resume_mib": rss_mib(), "resume_s": round(time.perf_counter() - start, 2)}
+    trainer = Trainer.resume(run_dir)
+    assert all(len(level.buffer) == level.buffer.capacity for level in trainer.hierarchy.levels)
+    return {
+        "rss_after_resume_mib": rss_now_mib(),
+        "peak_rss_after_resume_mib": rss_mib(),
+        "resume_s": round(time.perf_counter() - start, 2),
+    }
 
 
 def memory_worker(runs_dir: str) -> dict[str, object]:
     config, _ = resolve({}, {"env": ENV_ID, "eta": 0.5, "runs_dir": runs_dir, "quiet": True})
     trainer = Trainer(config)
-    start_mib = rss_mib()
+    start_mib = rss_now_mib()
     rng = np.random.default_rng(0)
     levels = []
     for level in trainer.hierarchy.levels:
@@ -124,7 +135,7 @@ def memory_worker(runs_dir: str) -> dict[str, object]:
                 "replay_mib": round(per_transition * buffer.capacity / 2**20, 1),
             }
         )
-    filled_mib = rss_mib()
+    filled_mib = rss_now_mib()
     trainer.run_dir = trainer._open_run_dir()
     trainer.train_episode()
     start = time.perf_counter()
@@ -137,9 +148,10 @@ def memory_worker(runs_dir: str) -> dict[str, object]:
         "buffer_episodes": config.buffer_episodes,
         "levels": levels,
         "replay_mib": round(sum(lv["replay_mib"] for lv in levels), 1),
-        "peak_rss_after_start_mib": start_mib,
-        "peak_rss_after_fill_mib": filled_mib,
-        "peak_rss_after_checkpoint_mib": rss_mib(),
+        "rss_after_start_mib": start_mib,
+        "rss_after_fill_mib": filled_mib,
+        "rss_after_checkpoint_mib": rss_now_mib(),
+        "peak_rss_mib": rss_mib(),
         "checkpoint_write_s": round(checkpoint_s, 2),
         "run_dir": str(trainer.run_dir),
     }
