@@ -138,6 +138,7 @@ def main() -> None:
                 "time_scales": list(config.time_scales),
                 "eta": config.eta,
                 "update_threads": config.update_threads,
+                "side_by_side": trainer._side_by_side.decided if trainer._update_pool else False,
                 "train_episodes": trainer.episodes,
                 "actions": actions,
                 "physics_steps": actions * base.substeps,
