@@ -9,8 +9,8 @@ gradient_steps=40)`` on the env under a ``TimeLimit`` of H.
 
 Each measurement runs in a fresh interpreter: 2 warm-up episodes, then ``--episodes`` timed ones.
 SB3 is measured with one torch thread and with torch's default (all cores), and chac is compared
-with the faster. Prints one JSON line per H with the seconds per episode, the physics floor per
-episode, and ``ratio`` = chac / SB3 (target: at most 0.5).
+with the faster. Prints one JSON line: ``ratio`` = chac / SB3 per H (target: at most 0.5), and per H
+a row with the seconds per episode of each and the physics floor per episode.
 
 Needs the ``bench`` extra (``pip install -c constraints.txt -e ".[bench]"``).
 
@@ -150,30 +150,37 @@ def main() -> None:
     import stable_baselines3
     from floors import machine
 
+    rows = []
     for h in horizons:
         chac = measure("chac", h, args.episodes, args.seed)
         sb3 = {kind: measure(kind, h, args.episodes, args.seed) for kind in ("sb3-1", "sb3-default")}
         best = min(sb3.values(), key=lambda r: r["per_episode_s"])
         physics = measure("physics", h, args.episodes, args.seed)["per_episode_s"]
-        row = {
-            "benchmark": "peer_sb3",
-            "env": ENV_ID,
-            "horizon": h,
-            "episodes": args.episodes,
-            "chac_per_episode_s": round(chac["per_episode_s"], 4),
-            "chac_steps_per_episode": chac["steps_per_episode"],
-            "sb3_per_episode_s": {k: round(v["per_episode_s"], 4) for k, v in sb3.items()},
-            "sb3_best_threads": best["torch_threads"],
-            "physics_floor_per_episode_s": round(physics, 4),
-            "ratio": round(chac["per_episode_s"] / best["per_episode_s"], 3),
-            "ratio_without_physics": round(
-                (chac["per_episode_s"] - physics) / (best["per_episode_s"] - physics), 3
-            ),
-            "target": 0.5,
-            "stable_baselines3": stable_baselines3.__version__,
-            **machine(),
-        }
-        print(json.dumps(row), flush=True)
+        rows.append(
+            {
+                "horizon": h,
+                "chac_per_episode_s": round(chac["per_episode_s"], 4),
+                "chac_steps_per_episode": chac["steps_per_episode"],
+                "sb3_per_episode_s": {k: round(v["per_episode_s"], 4) for k, v in sb3.items()},
+                "sb3_best_threads": best["torch_threads"],
+                "physics_floor_per_episode_s": round(physics, 4),
+                "ratio": round(chac["per_episode_s"] / best["per_episode_s"], 3),
+                "ratio_without_physics": round(
+                    (chac["per_episode_s"] - physics) / (best["per_episode_s"] - physics), 3
+                ),
+            }
+        )
+    summary = {
+        "benchmark": "peer_sb3",
+        "env": ENV_ID,
+        "episodes": args.episodes,
+        "ratio": {str(r["horizon"]): r["ratio"] for r in rows},
+        "target": 0.5,
+        "rows": rows,
+        "stable_baselines3": stable_baselines3.__version__,
+        **machine(),
+    }
+    print(json.dumps(summary), flush=True)
 
 
 if __name__ == "__main__":

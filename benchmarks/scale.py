@@ -3,15 +3,17 @@
 Episode cost: for each (levels, time scales) of a grid on ``chac/AntFourRooms-v0`` (CHAC, eta 0.5,
 the paper's networks, batch 1024, 40 updates per level), 2 warm-up episodes and ``--episodes``
 timed ones, every level updating from the start (``--min-buffer 0``: the steady state of a long
-run). One JSON line per setting: seconds per episode, primitive actions per episode, its physics
-floor, the update time and the rest.
+run), each with its seconds per episode, primitive actions per episode, physics floor, update time
+and the rest.
 
 Memory: in a fresh interpreter, a trainer with the paper's replay capacities (500 episodes' worth
 per level, see ``chac.trainer.buffer_capacity``) whose replays are then filled to capacity, one
-training episode with updates, and a checkpoint. One JSON line: each level's capacity and bytes
-per transition (float32 s, a, r, s', g, done), the replay bytes, and the process's resident memory
-after start-up, after filling and after the checkpoint, and its peak (``getrusage``); then, in
-another fresh interpreter, the same after resuming that run from its checkpoint.
+training episode with updates, and a checkpoint: each level's capacity and bytes per transition
+(float32 s, a, r, s', g, done), the replay bytes, and the process's resident memory after start-up,
+after filling and after the checkpoint, and its peak (``getrusage``); then, in another fresh
+interpreter, the same after resuming that run from its checkpoint.
+
+Prints one JSON line: ``episode_cost`` (one entry per setting) and ``memory``.
 
 Usage: ``python benchmarks/scale.py [--episodes 4] [--skip-memory]``
 """
@@ -75,7 +77,6 @@ def episode_cost(time_scales: tuple[int, ...], episodes: int, runs_dir: str) -> 
     elapsed = time.perf_counter() - start
     physics = physics_floor(trainer.env, lengths)
     return {
-        "benchmark": "scale_episode_cost",
         "levels": len(time_scales),
         "time_scales": list(time_scales),
         "update_threads": config.update_threads,
@@ -142,8 +143,6 @@ def memory_worker(runs_dir: str) -> dict[str, object]:
     trainer.save_checkpoints(improved=True)
     checkpoint_s = time.perf_counter() - start
     return {
-        "benchmark": "scale_memory",
-        "env": ENV_ID,
         "time_scales": list(config.time_scales),
         "buffer_episodes": config.buffer_episodes,
         "levels": levels,
@@ -170,15 +169,15 @@ def main() -> None:
     if args.worker == "resume":
         print(json.dumps(resume_worker(args.dir)), flush=True)
         return
-    facts = machine()
     with tempfile.TemporaryDirectory() as runs_dir:
-        for time_scales in GRID:
-            print(json.dumps({**episode_cost(time_scales, args.episodes, runs_dir), **facts}), flush=True)
+        costs = [episode_cost(time_scales, args.episodes, runs_dir) for time_scales in GRID]
+    summary: dict[str, object] = {"benchmark": "scale", "env": ENV_ID, "episode_cost": costs}
     if not args.skip_memory:
         with tempfile.TemporaryDirectory() as runs_dir:
-            row = _worker("memory", runs_dir)
-            row.update(_worker("resume", row.pop("run_dir")))
-        print(json.dumps({**row, **facts}), flush=True)
+            memory = _worker("memory", runs_dir)
+            memory.update(_worker("resume", memory.pop("run_dir")))
+        summary["memory"] = memory
+    print(json.dumps({**summary, **machine()}), flush=True)
 
 
 def _worker(kind: str, directory: str) -> dict[str, object]:

@@ -1,0 +1,76 @@
+"""The benchmark scripts keep working: tiny runs of each cheap one, checking what they print."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def run_script(name: str, *args: str) -> dict:
+    out = subprocess.run(
+        [sys.executable, str(BENCHMARKS / name), *args], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert len(lines) == 1, out.stdout  # one JSON line per script
+    return json.loads(lines[0])
+
+
+def test_floors_measure_time():
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        from floors import physics_floor, update_floor
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    from chac.envs import make_env
+
+    assert physics_floor(make_env("chac/AntFourRooms-v0"), [5, 3]) > 0
+    assert update_floor(6, 3, 2, 3, curious=True, batch_size=32, capacity=100) > 0
+    assert update_floor(6, 3, 2, 3, curious=False, batch_size=32, capacity=100) > 0
+
+
+def test_overhead_benchmark_counts_what_the_run_did():
+    row = run_script("overhead.py", "--episodes", "2", "--test-episodes", "1")
+    assert row["benchmark"] == "overhead" and row["train_episodes"] == 2
+    assert row["updates_per_level"][0] == 80  # 40 after each episode once level 0 has 250 transitions
+    assert row["actions"] > 0 and row["physics_steps"] == 15 * row["actions"]
+    assert row["overhead_ratio"] > 0 and row["run_s"] > row["physics_floor_s"]
+    assert set(row["profile"]) >= {"physics_s", "updates_s", "everything_else_s"}
+
+
+def test_episode_time_benchmark():
+    row = run_script("episode_time.py", "--episodes", "1", "--eta", "1")
+    assert row["episode_s"] > 0 and row["actions_per_episode"] > 0
+
+
+def test_peer_benchmark_chac_side():
+    out = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", "chac", "--horizons", "20"]
+        + ["--episodes", "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["steps_per_episode"] == 20 and result["per_episode_s"] > 0
+
+
+def test_peer_benchmark_sb3_side():
+    pytest.importorskip("stable_baselines3", reason="the bench extra is not installed")
+    out = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", "sb3-1", "--horizons", "20"]
+        + ["--episodes", "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["per_episode_s"] > 0 and result["torch_threads"] == 1
