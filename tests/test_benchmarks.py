@@ -49,28 +49,20 @@ def test_episode_time_benchmark():
     assert row["episode_s"] > 0 and row["actions_per_episode"] > 0
 
 
-def test_peer_benchmark_chac_side():
-    out = subprocess.run(
-        [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", "chac", "--horizons", "20"]
-        + ["--episodes", "1"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+def peer_worker(kind: str) -> dict:
+    """One measurement of benchmarks/peer_sb3.py's worker (H = 20, one timed episode)."""
+    command = [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", kind, "--horizons", "20"]
+    out = subprocess.run(command + ["--episodes", "1"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    result = json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_peer_benchmark_chac_side():
+    result = peer_worker("chac")
     assert result["steps_per_episode"] == 20 and result["per_episode_s"] > 0
 
 
 def test_peer_benchmark_sb3_side():
     pytest.importorskip("stable_baselines3", reason="the bench extra is not installed")
-    out = subprocess.run(
-        [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", "sb3-1", "--horizons", "20"]
-        + ["--episodes", "1"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stderr
-    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result = peer_worker("sb3-1")
     assert result["per_episode_s"] > 0 and result["torch_threads"] == 1
