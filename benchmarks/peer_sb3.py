@@ -9,8 +9,10 @@ gradient_steps=40)`` on the env under a ``TimeLimit`` of H.
 
 Each measurement runs in a fresh interpreter: 2 warm-up episodes, then ``--episodes`` timed ones.
 SB3 is measured with one torch thread and with torch's default (all cores), and chac is compared
-with the faster. Prints one JSON line: ``ratio`` = chac / SB3 per H (target: at most 0.5), and per H
-a row with the seconds per episode of each and the physics floor per episode.
+with the faster. chac is measured at its default (one thread: bitwise reproducible) and, for
+reference, with ``--threads 2`` (which changes the low bits of its sums). Prints one JSON line:
+``ratio`` = chac / SB3 per H (target: at most 0.5), and per H a row with the seconds per episode
+of each and the physics floor per episode.
 
 Needs the ``bench`` extra (``pip install -c constraints.txt -e ".[bench]"``).
 
@@ -29,7 +31,7 @@ ENV_ID = "chac/AntFourRooms-v0"
 BUFFER_EPISODES = 500
 
 
-def chac_worker(horizon: int, episodes: int, seed: int) -> dict[str, float]:
+def chac_worker(horizon: int, episodes: int, seed: int, threads: int = 1) -> dict[str, float]:
     import tempfile
 
     from chac.config import resolve
@@ -46,6 +48,7 @@ def chac_worker(horizon: int, episodes: int, seed: int) -> dict[str, float]:
                 "seed": seed,
                 "pretrain_episodes": 0,
                 "her_goals": 2,
+                "threads": threads,
                 "runs_dir": runs_dir,
                 "quiet": True,
             },
@@ -132,14 +135,14 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10, help="timed episodes per measurement")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--worker", choices=["chac", "sb3-1", "sb3-default", "physics"], help=argparse.SUPPRESS
+        "--worker", choices=["chac", "chac-2", "sb3-1", "sb3-default", "physics"], help=argparse.SUPPRESS
     )
     args = parser.parse_args()
     horizons = [int(h) for h in args.horizons.split(",")]
     if args.worker:
         h = horizons[0]
-        if args.worker == "chac":
-            result = chac_worker(h, args.episodes, args.seed)
+        if args.worker in ("chac", "chac-2"):
+            result = chac_worker(h, args.episodes, args.seed, 2 if args.worker == "chac-2" else 1)
         elif args.worker == "physics":
             result = {"per_episode_s": physics_per_episode(h, args.seed)}
         else:
@@ -153,6 +156,7 @@ def main() -> None:
     rows = []
     for h in horizons:
         chac = measure("chac", h, args.episodes, args.seed)
+        chac_2 = measure("chac-2", h, args.episodes, args.seed)
         sb3 = {kind: measure(kind, h, args.episodes, args.seed) for kind in ("sb3-1", "sb3-default")}
         best = min(sb3.values(), key=lambda r: r["per_episode_s"])
         physics = measure("physics", h, args.episodes, args.seed)["per_episode_s"]
@@ -161,6 +165,7 @@ def main() -> None:
                 "horizon": h,
                 "chac_per_episode_s": round(chac["per_episode_s"], 4),
                 "chac_steps_per_episode": chac["steps_per_episode"],
+                "chac_2_threads_per_episode_s": round(chac_2["per_episode_s"], 4),
                 "sb3_per_episode_s": {k: round(v["per_episode_s"], 4) for k, v in sb3.items()},
                 "sb3_best_threads": best["torch_threads"],
                 "physics_floor_per_episode_s": round(physics, 4),
@@ -168,6 +173,7 @@ def main() -> None:
                 "ratio_without_physics": round(
                     (chac["per_episode_s"] - physics) / (best["per_episode_s"] - physics), 3
                 ),
+                "ratio_chac_2_threads": round(chac_2["per_episode_s"] / best["per_episode_s"], 3),
             }
         )
     summary = {

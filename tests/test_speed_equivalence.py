@@ -161,7 +161,9 @@ def test_full_replay_round_trips_without_copies(tmp_path):
     assert np.shares_memory(state["state"].numpy(), buffer.state)  # no second copy while saving
     torch.save(state, tmp_path / "replay.pt")
     loaded = ReplayBuffer(50, 3, 2, 1)
-    loaded.load_state_dict(torch.load(tmp_path / "replay.pt", weights_only=True))
+    from_file = torch.load(tmp_path / "replay.pt", weights_only=True)
+    loaded.load_state_dict(from_file, adopt=True)
+    assert np.shares_memory(loaded.state, from_file["state"].numpy())  # adopted, not copied
     for name in ("state", "action", "reward", "next_state", "goal", "done"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(buffer, name))
         assert getattr(loaded, name).dtype == np.float32
@@ -170,6 +172,10 @@ def test_full_replay_round_trips_without_copies(tmp_path):
         target.add(np.ones(3), np.ones(2), 0.0, np.ones(3), [99], True)
     np.testing.assert_array_equal(loaded.goal, buffer.goal)
     assert loaded.goal[10, 0] == 99
+
+    copied = ReplayBuffer(50, 3, 2, 1)
+    copied.load_state_dict(buffer.state_dict())  # in memory: copies, never shares with the source
+    assert not np.shares_memory(copied.state, buffer.state)
 
     partial = ReplayBuffer(50, 3, 2, 1)
     partial.add(np.ones(3), np.ones(2), -1.0, np.ones(3), [1], False)

@@ -213,8 +213,13 @@ class Level:
             state["forward_model_optim"] = self.forward_model_optim.state_dict()
         return state
 
-    def load_state_dict(self, state: dict[str, Any], policy_only: bool = False) -> None:
-        """Restore what :meth:`state_dict` (or, with ``policy_only``, :meth:`policy_state_dict`) saved."""
+    def load_state_dict(
+        self, state: dict[str, Any], policy_only: bool = False, adopt_replay: bool = False
+    ) -> None:
+        """Restore what :meth:`state_dict` (or, with ``policy_only``, :meth:`policy_state_dict`) saved.
+
+        ``adopt_replay``: see :meth:`chac.replay_buffer.ReplayBuffer.load_state_dict`.
+        """
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         if self.forward_model is not None:
@@ -227,5 +232,5 @@ class Level:
         self.critic_optim.load_state_dict(state["critic_optim"])
         if self.forward_model is not None:
             self.forward_model_optim.load_state_dict(state["forward_model_optim"])
-        self.buffer.load_state_dict(state["buffer"])
+        self.buffer.load_state_dict(state["buffer"], adopt=adopt_replay)
         self.normaliser.err_min, self.normaliser.err_max = (float(v) for v in state["curiosity_history"])

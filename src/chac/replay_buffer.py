@@ -96,7 +96,12 @@ class ReplayBuffer:
             arrays[name] = torch.from_numpy(array if full else array[:n].copy())
         return {**arrays, "size": n, "cursor": self.cursor, "capacity": self.capacity}
 
-    def load_state_dict(self, state: dict[str, torch.Tensor | int]) -> None:
+    def load_state_dict(self, state: dict[str, torch.Tensor | int], adopt: bool = False) -> None:
+        """Restore what :meth:`state_dict` saved.
+
+        ``adopt``: a full buffer takes the given arrays as its own instead of copying them (for a
+        state just read from a checkpoint file and dropped afterwards: no second copy in memory).
+        """
         if int(state["capacity"]) != self.capacity:
             raise ValueError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
@@ -108,8 +113,8 @@ class ReplayBuffer:
             if saved.shape[1:] != array.shape[1:]:
                 raise ValueError(f"replay {name} has shape {saved.shape[1:]} in the checkpoint, "
                                  f"{array.shape[1:]} configured")
-            if n == self.capacity and saved.dtype == array.dtype:
-                setattr(self, name, saved)  # adopt the loaded full array rather than hold two copies
+            if adopt and n == self.capacity and saved.dtype == array.dtype:
+                setattr(self, name, saved)
             else:
                 array[:n] = saved
         self.size = n

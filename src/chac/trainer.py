@@ -364,7 +364,8 @@ class Trainer:
             "levels": [level.policy_state_dict() for level in self.hierarchy.levels],
         }
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any], adopt_replays: bool = False) -> None:
+        """Restore :meth:`state_dict`; ``adopt_replays`` for a state read from a file (no copies)."""
         self.epoch = int(state["epoch"])
         self.episodes = int(state["episodes"])
         self.env_steps = int(state["env_steps"])
@@ -373,7 +374,7 @@ class Trainer:
         self.history = [dict(row) for row in state["history"]]
         self._partial = state.get("partial_epoch")
         for level, level_state in zip(self.hierarchy.levels, state["levels"], strict=True):
-            level.load_state_dict(level_state)
+            level.load_state_dict(level_state, adopt_replay=adopt_replays)
         rng = state["rng"]
         self.rng.bit_generator.state = rng["numpy"]
         torch.set_rng_state(rng["torch"])
@@ -405,7 +406,7 @@ class Trainer:
         check_compatible(state, config, run_dir)
         trainer = cls(config)
         try:
-            trainer.load_state_dict(state)
+            trainer.load_state_dict(state, adopt_replays=True)  # the state is dropped right after
         except (KeyError, ValueError, RuntimeError) as e:
             reason = str(e).splitlines()[0][:160]
             raise checkpoint.CheckpointError(
