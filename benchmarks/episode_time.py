@@ -4,7 +4,8 @@ Uses only ``Trainer(config).train_episode()``, which every chac version has, so 
 times an older checkout: ``git worktree add /tmp/before <commit>`` then
 ``PYTHONPATH=/tmp/before/src python benchmarks/episode_time.py``. CHAC (eta 0.5) on
 ``chac/AntFourRooms-v0`` with the paper's settings, updates from the first episode; 2 warm-up
-episodes, then ``--episodes`` timed ones (every level updating: ``min_buffer`` 0). Prints one JSON line.
+episodes (more until the automatic side-by-side choice is made), then ``--episodes`` timed ones
+(every level updating: ``min_buffer`` 0). Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import argparse
 import json
 import tempfile
 import time
+
+from floors import warm_up
 
 import chac
 from chac.config import TrainConfig
@@ -26,13 +29,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--eta", type=float, default=0.5)
+    parser.add_argument("--env", default=ENV_ID, help=f"default {ENV_ID}, with its preset")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as runs_dir:
-        values = {**preset_for(ENV_ID), "env": ENV_ID, "eta": args.eta}
+        values = {**preset_for(args.env), "env": args.env, "eta": args.eta}
         values.update(pretrain_episodes=0, min_buffer=0)
         trainer = Trainer(TrainConfig(**values, runs_dir=runs_dir, quiet=True))
-        for _ in range(2):
-            trainer.train_episode()
+        warm_up(trainer)
         steps = trainer.env_steps
         start = time.perf_counter()
         for _ in range(args.episodes):
@@ -43,10 +46,23 @@ def main() -> None:
             {
                 "benchmark": "episode_time",
                 "chac": chac.__file__,
-                "env": ENV_ID,
+                "env": args.env,
                 "eta": args.eta,
                 "episode_s": round(elapsed / args.episodes, 3),
                 "actions_per_episode": (trainer.env_steps - steps) / args.episodes,
+                # The automatic choice's trial rounds, where this version has one (seconds per
+                # round of updates, one after the other / side by side).
+                **(
+                    {
+                        "side_by_side": choice.decided,
+                        "trial_round_s": {
+                            "one_after_other": [round(x, 3) for x in choice.seconds[False]],
+                            "side_by_side": [round(x, 3) for x in choice.seconds[True]],
+                        },
+                    }
+                    if (choice := getattr(trainer, "_side_by_side", None)) is not None
+                    else {}
+                ),
             }
         ),
         flush=True,

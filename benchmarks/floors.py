@@ -8,7 +8,7 @@
   model's prediction serves both the curiosity and the model's loss, as in chac, so the floor does
   no work chac skips.
 
-Also :func:`machine`, the facts printed with every benchmark line.
+Also :func:`machine`, the facts printed with every benchmark line, and :func:`warm_up`.
 """
 
 from __future__ import annotations
@@ -32,6 +32,19 @@ def machine() -> dict[str, object]:
         "torch": torch.__version__,
         "mujoco": mujoco.__version__,
     }
+
+
+def warm_up(trainer, episodes: int = 2) -> int:
+    """Train ``episodes`` episodes, then on until the automatic side-by-side choice is made (its
+    trial rounds alternate the two ways, which a steady-state timing must not include). Works with
+    trainers of chac versions that have no such choice. Returns the episodes trained."""
+    done = 0
+    while done < episodes or getattr(getattr(trainer, "_side_by_side", None), "decided", True) is None:
+        if done >= episodes + 20:
+            break  # some level never gets enough replay to update: nothing to decide
+        trainer.train_episode()
+        done += 1
+    return done
 
 
 def physics_floor(env, episode_lengths: list[int], seed: int = 0) -> float:

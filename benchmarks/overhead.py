@@ -9,9 +9,9 @@ level as the run did, with the same shapes. Prints one JSON line:
 
 - ``run_s``: wall time of ``Trainer.train()``;
 - ``physics_floor_s``, ``update_floor_s`` and ``overhead_ratio`` = run_s / (sum of the floors);
-- ``profile``: where the run's time went: physics (its floor), the updates (timed in the run),
-  everything else, and ``env_step_in_run_s``, the time the run spent in env.step (physics plus
-  the env's Python, timed in the run: more than the floor when the updates leave the caches cold).
+- ``profile``: where the run's time went: the updates and env.step (physics plus the env's
+  Python), both timed in the run, and everything else (the run minus the physics floor and the
+  updates). The run's first update rounds are the trials of the automatic side-by-side choice.
 
 ``--pretrain-episodes`` is 0 by default so that every episode of the short run is followed by
 updates (the paper's 30 pretraining episodes would leave a 20-episode run without any).
@@ -128,7 +128,7 @@ def main() -> None:
             seed=args.seed,
         )
     floors = physics_s + updates_s
-    other = run_s - physics_s - trainer.update_s  # the physics inside env.step costs what its floor does
+    other = run_s - physics_s - trainer.update_s  # physics counted at its floor
     print(
         json.dumps(
             {
@@ -138,7 +138,7 @@ def main() -> None:
                 "time_scales": list(config.time_scales),
                 "eta": config.eta,
                 "update_threads": config.update_threads,
-                "side_by_side": trainer._side_by_side.decided if trainer._update_pool else False,
+                "side_by_side": bool(trainer._side_by_side.decided) and trainer._update_workers > 1,
                 "train_episodes": trainer.episodes,
                 "actions": actions,
                 "physics_steps": actions * base.substeps,
@@ -149,7 +149,6 @@ def main() -> None:
                 "overhead_ratio": round(run_s / floors, 3),
                 "target": 1.15,
                 "profile": {
-                    "physics_s": round(physics_s, 3),
                     "updates_s": round(trainer.update_s, 3),
                     "env_step_in_run_s": round(trainer.env_step_s, 3),
                     "everything_else_s": round(other, 3),

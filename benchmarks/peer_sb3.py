@@ -99,14 +99,14 @@ def sb3_worker(horizon: int, episodes: int, seed: int, threads: int) -> dict[str
         verbose=0,
     )
     model.learn(2 * horizon)
-    steps = model.num_timesteps
+    steps, first = model.num_timesteps, model._episode_num
     start = time.perf_counter()
     model.learn(episodes * horizon, reset_num_timesteps=False)
     elapsed = time.perf_counter() - start
-    done = model.num_timesteps - steps
+    finished = model._episode_num - first  # episodes end at H (the env never terminates early)
     return {
-        "per_episode_s": elapsed / (done / horizon),
-        "steps_per_episode": float(horizon),
+        "per_episode_s": elapsed / finished,
+        "steps_per_episode": (model.num_timesteps - steps) / finished,
         "torch_threads": torch.get_num_threads(),
     }
 

@@ -2,7 +2,8 @@
 
 Episode cost: for each (levels, time scales) of a grid on ``chac/AntFourRooms-v0`` (CHAC, eta 0.5,
 the paper's networks, batch 1024, 40 updates per level), 2 warm-up episodes and ``--episodes``
-timed ones, every level updating from the start (``--min-buffer 0``: the steady state of a long
+timed ones (the warm-up goes on until the automatic side-by-side choice is made), every level
+updating from the start (``--min-buffer 0``: the steady state of a long
 run), each with its seconds per episode, primitive actions per episode, physics floor, update time
 and the rest.
 
@@ -29,7 +30,7 @@ import tempfile
 import time
 
 import numpy as np
-from floors import machine, physics_floor
+from floors import machine, physics_floor, warm_up
 
 from chac.config import resolve
 from chac.trainer import Trainer
@@ -66,8 +67,7 @@ def episode_cost(time_scales: tuple[int, ...], episodes: int, runs_dir: str) -> 
         },
     )
     trainer = CountingTrainer(config)
-    for _ in range(2):
-        trainer.train_episode()
+    warm_up(trainer)
     trainer.update_s = 0.0
     lengths = []
     start = time.perf_counter()

@@ -1,7 +1,8 @@
 """Target 3: two runs at once on the two cores against the same two runs one after the other.
 
 Each run is a short CHAC training on ``chac/AntFourRooms-v0`` with the paper's settings (default:
-1 epoch of 10 training episodes, updates from the first episode, 2 test episodes), started from the
+1 epoch of 10 training episodes, no pretraining (level 0 updates from the first episode, level 1
+once its replay passes 250 transitions), 2 test episodes), started from the
 command line as a user would, so process start, imports and checkpoints count:
 
 - ``one_after_other_same_s``: ``chac train`` for seed 0, then for seed 1, each on one core

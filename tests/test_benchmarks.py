@@ -39,9 +39,9 @@ def test_overhead_benchmark_counts_what_the_run_did():
     row = run_script("overhead.py", "--episodes", "2", "--test-episodes", "1")
     assert row["benchmark"] == "overhead" and row["train_episodes"] == 2
     assert row["updates_per_level"][0] == 80  # 40 after each episode once level 0 has 250 transitions
-    assert row["actions"] > 0 and row["physics_steps"] == 15 * row["actions"]
-    assert row["overhead_ratio"] > 0 and row["run_s"] > row["physics_floor_s"]
-    assert set(row["profile"]) >= {"physics_s", "updates_s", "everything_else_s"}
+    assert 3 <= row["actions"] <= 3 * 729  # 2 training and 1 test episode of at most 27 x 27 actions
+    assert row["overhead_ratio"] > 0 and row["run_s"] > row["physics_floor_s"] > 0
+    assert set(row["profile"]) >= {"updates_s", "env_step_in_run_s", "everything_else_s"}
 
 
 def test_episode_time_benchmark():

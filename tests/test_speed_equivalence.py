@@ -101,6 +101,8 @@ def test_pre_drawn_batches_are_what_update_would_draw():
     for x, y in zip(_weights(a), _weights(b), strict=True):
         assert torch.equal(x, y)
     assert a.draw_batches(0, 32).shape == (0, 32)
+    with pytest.raises(ValueError, match="batches of shape"):
+        a.update(4, 32, batches)
 
 
 def _config(tmp_path, **overrides) -> TrainConfig:
@@ -129,8 +131,9 @@ def test_levels_updating_side_by_side_give_the_same_run(tmp_path, eta):
     for threads in (1, 2):
         config = _config(tmp_path / str(threads), eta=eta, update_threads=threads)
         trainer = Trainer(config)
-        assert (trainer._update_pool is not None) == (threads == 2)
+        assert (update_workers(config) > 1) == (threads == 2)
         rows = trainer.train()
+        assert trainer._update_pool is None  # train() lets its update threads go
         weights = [w for level in trainer.hierarchy.levels for w in _weights(level)]
         runs[threads] = ([{k: v for k, v in r.items() if k != "wall_time"} for r in rows], weights)
     np.testing.assert_equal(runs[1][0], runs[2][0])  # NaN (no curiosity at eta 1) equals NaN here
@@ -201,7 +204,7 @@ def test_automatic_side_by_side_gives_the_same_run(tmp_path):
         trainer = Trainer(_config(tmp_path / str(threads), update_threads=threads, train_episodes=10))
         trainer.train()
         runs.append([w for level in trainer.hierarchy.levels for w in _weights(level)])
-        if threads == 0 and trainer._update_pool is not None:
+        if threads == 0 and update_workers(trainer.config) > 1:
             assert trainer._side_by_side.decided is not None  # it chose within the run
     for a, b in zip(*runs, strict=True):
         assert torch.equal(a, b)

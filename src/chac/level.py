@@ -125,10 +125,11 @@ class Level:
         """
         if batches is None:
             batches = self.draw_batches(n_updates, batch_size)
+        elif batches.shape != (n_updates, batch_size):
+            raise ValueError(f"batches of shape {batches.shape}, expected {(n_updates, batch_size)}")
         s = self.settings
         sums = torch.zeros(5, device=self.device)
         curiosity_min, curiosity_max = float("inf"), float("-inf")
-        n_updates = len(batches)
         for idx in batches:
             b = self.buffer.gather(idx)
             state, action, reward, next_state, goal, done = (

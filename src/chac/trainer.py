@@ -101,10 +101,11 @@ def update_workers(config: TrainConfig) -> int:
 class SideBySideChoice:
     """Whether levels update side by side, chosen by timing (``update_threads`` 0).
 
-    Threads pay off for big updates (batch 1024, a 3x256 forward model: 1.4x on two cores) but
-    lose to the GIL on small ones (batch 256, 64-wide networks), so the first rounds with several
-    levels to update alternate between the two ways, and the faster is kept for the rest of the
-    run. Both give the same numbers; only the speed depends on the choice.
+    Threads pay off for big updates (batch 1024, a 3x256 forward model: about 1.6x on two cores)
+    but lose to the GIL on small ones (batch 256, 64-wide networks). So the first rounds in which
+    every level updates alternate between the two ways, ``trials`` rounds each (one after the other
+    first), and the faster is kept for the rest of the run. Both give the same numbers; only the
+    speed depends on the choice.
     """
 
     decided: bool | None = None
@@ -246,8 +247,9 @@ class Trainer:
         # Test episodes run in an env of their own, reseeded every epoch (see test_seed).
         self.test_env, _ = make_hac_env(config)
         self.hierarchy = build_hierarchy(config, self.spec, self.device, self.rng)
-        workers = update_workers(config)
-        self._update_pool = ThreadPoolExecutor(workers, "chac-update") if workers > 1 else None
+        self._update_workers = update_workers(config)
+        self._update_pool: ThreadPoolExecutor | None = None
+        """Created on the first side-by-side round, shut down when :meth:`train` returns."""
         self._side_by_side = SideBySideChoice(decided=True if config.update_threads > 1 else None)
         self.columns = metric_columns(config.levels)
         self.epoch = 0
@@ -297,12 +299,18 @@ class Trainer:
         def run(job: tuple[Level, np.ndarray]) -> dict[str, float]:
             return job[0].update(c.updates, c.batch_size, job[1])
 
-        if self._update_pool is not None and len(jobs) > 1:
+        if self._update_workers > 1 and len(jobs) > 1:
             side_by_side = self._side_by_side.next_round()
             start = time.perf_counter()
-            results = list(self._update_pool.map(run, jobs)) if side_by_side else [run(job) for job in jobs]
+            if side_by_side:
+                if self._update_pool is None:
+                    self._update_pool = ThreadPoolExecutor(self._update_workers, "chac-update")
+                results = list(self._update_pool.map(run, jobs))
+            else:
+                results = [run(job) for job in jobs]
             done = iter(results)
-            self._side_by_side.record(side_by_side, time.perf_counter() - start)
+            if len(jobs) == len(levels):  # compare like with like: rounds where every level updates
+                self._side_by_side.record(side_by_side, time.perf_counter() - start)
         else:
             done = iter([run(job) for job in jobs])
         return [next(done) if b is not None else {} for b in batches]
@@ -333,6 +341,8 @@ class Trainer:
         return path
 
     def state_dict(self) -> dict[str, Any]:
+        """Everything :meth:`resume` needs. Full replays are shared, not copied (see
+        :meth:`chac.replay_buffer.ReplayBuffer.state_dict`): save it before training goes on."""
         return {
             "format_version": checkpoint.FORMAT_VERSION,
             "chac_version": __version__,
@@ -517,6 +527,12 @@ class Trainer:
         from the checkpoint's rows first, so rows written after the last checkpoint are replaced,
         never duplicated.
         """
+        try:
+            return self._train_epochs()
+        finally:
+            self.close_update_threads()
+
+    def _train_epochs(self) -> list[dict[str, float]]:
         c = self.config
         if not self._resumed:
             self.run_dir = self._open_run_dir()
@@ -546,6 +562,12 @@ class Trainer:
                     break
         self._mark_finished()
         return self.history
+
+    def close_update_threads(self) -> None:
+        """Let the update threads go (a later update round starts them again)."""
+        if self._update_pool is not None:
+            self._update_pool.shutdown()
+            self._update_pool = None
 
     def _mark_finished(self) -> None:
         """finished.json says the run is complete (a sweep skips it unless given more epochs)."""
