@@ -121,7 +121,8 @@ class Level:
 
         Curiosity is computed for each sampled batch from the forward model as it is before that
         batch's update, folded into the min/max history, normalised and mixed with eta.
-        ``batches`` are indices from :meth:`draw_batches` (drawn here when not given).
+        ``batches`` are indices from :meth:`draw_batches` (drawn here when not given). Nothing else
+        in an update may draw from the shared generator: that is what lets levels update side by side.
         """
         if batches is None:
             batches = self.draw_batches(n_updates, batch_size)
