@@ -31,25 +31,13 @@ import time
 
 import numpy as np
 from floors import machine, physics_floor, warm_up
+from overhead import TimedTrainer
 
 from chac.config import resolve
 from chac.trainer import Trainer
 
 ENV_ID = "chac/AntFourRooms-v0"
 GRID = [(27,), (100,), (729,), (10, 10), (27, 27), (5, 5, 5), (9, 9, 9)]
-
-
-class CountingTrainer(Trainer):
-    def __init__(self, config):
-        super().__init__(config)
-        self.update_s = 0.0
-        self.lengths: list[int] = []
-
-    def update_levels(self):
-        start = time.perf_counter()
-        stats = super().update_levels()
-        self.update_s += time.perf_counter() - start
-        return stats
 
 
 def episode_cost(time_scales: tuple[int, ...], episodes: int, runs_dir: str) -> dict[str, object]:
@@ -66,7 +54,7 @@ def episode_cost(time_scales: tuple[int, ...], episodes: int, runs_dir: str) -> 
             "quiet": True,
         },
     )
-    trainer = CountingTrainer(config)
+    trainer = TimedTrainer(config)  # times its updates
     warm_up(trainer)
     trainer.update_s = 0.0
     lengths = []

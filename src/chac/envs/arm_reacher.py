@@ -116,6 +116,17 @@ def arm_model_xml() -> str:
 </mujoco>"""
 
 
+def set_reacher_spaces(env: Any, mode: str) -> None:
+    """The observation space, thresholds and subgoal bounds shared by this task's two simulators."""
+    state = spaces.Box(-np.inf, np.inf, shape=(3 if mode == "ik" else 15,), dtype=np.float64)
+    goal = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
+    env.observation_space = spaces.Dict({"observation": state, "achieved_goal": goal, "desired_goal": goal})
+    env.goal_threshold = np.full(3, THRESHOLD)
+    env.subgoal_threshold = np.full(3, THRESHOLD)
+    env.subgoal_offset = SUBGOAL_OFFSET.copy()
+    env.subgoal_half_range = SUBGOAL_HALF_RANGE.copy()
+
+
 class ArmReacherEnv(MujocoGoalEnv):
     """A 6-joint arm's tip reaching a point (the MuJoCo twin of CoppeliaReacher)."""
 
@@ -132,16 +143,7 @@ class ArmReacherEnv(MujocoGoalEnv):
         self._tip = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tip")
         if mode == "ik":
             self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
-        state_dim = 3 if mode == "ik" else 15
-        state = spaces.Box(-np.inf, np.inf, shape=(state_dim,), dtype=np.float64)
-        goal = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
-        self.observation_space = spaces.Dict(
-            {"observation": state, "achieved_goal": goal, "desired_goal": goal}
-        )
-        self.goal_threshold = np.full(3, THRESHOLD)
-        self.subgoal_threshold = np.full(3, THRESHOLD)
-        self.subgoal_offset = SUBGOAL_OFFSET.copy()
-        self.subgoal_half_range = SUBGOAL_HALF_RANGE.copy()
+        set_reacher_spaces(self, mode)
 
     def tip(self) -> np.ndarray:
         return self.data.site_xpos[self._tip].copy()

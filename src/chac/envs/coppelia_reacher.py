@@ -38,9 +38,7 @@ from chac.envs.arm_reacher import (
     MAX_DELTA,
     MAX_JOINT_SPEED,
     MODES,
-    SUBGOAL_HALF_RANGE,
-    SUBGOAL_OFFSET,
-    THRESHOLD,
+    set_reacher_spaces,
 )
 from chac.envs.base import HACGoalEnv
 
@@ -113,15 +111,7 @@ class CoppeliaReacherEnv(HACGoalEnv):
         self.client, self.sim = connect(self.host, self.port)
         self.simIK = self.client.require("simIK")
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3 if mode == "ik" else 6,), dtype=np.float32)
-        state = spaces.Box(-np.inf, np.inf, shape=(3 if mode == "ik" else 15,), dtype=np.float64)
-        goal = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
-        self.observation_space = spaces.Dict(
-            {"observation": state, "achieved_goal": goal, "desired_goal": goal}
-        )
-        self.goal_threshold = np.full(3, THRESHOLD)
-        self.subgoal_threshold = np.full(3, THRESHOLD)
-        self.subgoal_offset = SUBGOAL_OFFSET.copy()
-        self.subgoal_half_range = SUBGOAL_HALF_RANGE.copy()
+        set_reacher_spaces(self, mode)
         self.goal = np.zeros(3)
         self.subgoals: list[np.ndarray] = []
         self._build_scene()
