@@ -11,7 +11,8 @@ import torch
 from chac import losses
 from chac.config import TrainConfig
 from chac.level import Level, LevelSettings
-from chac.networks import Actor
+from chac.networks import Actor, mlp
+from chac.optim import FlatAdam
 from chac.sweep import plan
 from chac.trainer import Trainer, update_workers
 
@@ -29,10 +30,12 @@ def test_actor_act_is_bitwise_forward():
         np.testing.assert_array_equal(fast, plain.numpy().astype(np.float64))
 
 
-def _filled_level(eta: float, seed: int = 0) -> Level:
+def _filled_level(eta: float, seed: int = 0, action_l2: float = 0.0) -> Level:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    settings = LevelSettings(horizon=10, buffer_capacity=2000, eta=eta, forward_model_hidden=(64, 64))
+    settings = LevelSettings(
+        horizon=10, buffer_capacity=2000, eta=eta, forward_model_hidden=(64, 64), action_l2=action_l2
+    )
     level = Level(0, 6, 3, np.zeros(2), np.ones(2), settings, torch.device("cpu"), rng)
     for _ in range(1500):
         reward = float(rng.random() < 0.2) - 1.0
@@ -44,8 +47,24 @@ def _filled_level(eta: float, seed: int = 0) -> Level:
 
 def _plain_update(level: Level, n_updates: int, batch_size: int) -> None:
     """The textbook loop chac ran before the speed work: sample, a separate no-grad forward-model
-    prediction for the curiosity, critic, actor, then the forward model's own forward and update."""
+    prediction for the curiosity, then critic, actor and forward model, each by autograd's
+    ``backward`` and ``torch.optim.Adam`` over the network's parameters."""
     s = level.settings
+    optims = {
+        name: torch.optim.Adam(net.parameters(), lr=lr)
+        for name, net, lr in (
+            ("actor", level.actor, s.actor_lr),
+            ("critic", level.critic, s.critic_lr),
+            ("forward_model", level.forward_model, s.forward_model_lr),
+        )
+        if net is not None
+    }
+
+    def step(name: str, loss: torch.Tensor) -> None:
+        optims[name].zero_grad(set_to_none=True)
+        loss.backward()
+        optims[name].step()
+
     for _ in range(n_updates):
         b = level.buffer.sample(batch_size, level.rng)
         state, action, reward, next_state, goal, done = (
@@ -58,21 +77,18 @@ def _plain_update(level: Level, n_updates: int, batch_size: int) -> None:
         with torch.no_grad():
             next_q = level.critic(next_state, goal, level.actor(next_state, goal))
             target = losses.critic_target(reward, next_q, done, s.gamma, s.horizon)
-        critic_loss = losses.critic_loss(level.critic(state, goal, action), target)
-        level.critic_optim.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        level.critic_optim.step()
+        step("critic", losses.critic_loss(level.critic(state, goal, action), target))
         level.critic.requires_grad_(False)
-        actor_loss = losses.actor_loss(level.critic(state, goal, level.actor(state, goal)))
-        level.actor_optim.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        level.actor_optim.step()
+        policy_action = level.actor(state, goal)
+        actor_loss = losses.actor_loss(level.critic(state, goal, policy_action))
+        if s.action_l2 > 0.0:
+            actor_loss = actor_loss + s.action_l2 * losses.action_penalty(
+                policy_action, level.actor.offset, level.actor.half_range
+            )
+        step("actor", actor_loss)
         level.critic.requires_grad_(True)
         if level.curious:
-            fm_loss = losses.forward_model_loss(level.forward_model(state, action), next_state)
-            level.forward_model_optim.zero_grad(set_to_none=True)
-            fm_loss.backward()
-            level.forward_model_optim.step()
+            step("forward_model", losses.forward_model_loss(level.forward_model(state, action), next_state))
 
 
 def _weights(level: Level) -> list[torch.Tensor]:
@@ -80,11 +96,12 @@ def _weights(level: Level) -> list[torch.Tensor]:
     return [p.detach().clone() for net in nets for p in net.parameters()]
 
 
-@pytest.mark.parametrize("eta", [0.5, 1.0])
-def test_level_update_is_bitwise_the_plain_loop(eta):
-    fast, plain = _filled_level(eta), _filled_level(eta)
-    fast.update(12, 64)
-    _plain_update(plain, 12, 64)
+@pytest.mark.parametrize(("eta", "action_l2", "batch_size"), [(0.5, 0.0, 64), (1.0, 0.0, 64), (0.5, 1.0, 50)])
+def test_level_update_is_bitwise_the_plain_loop(eta, action_l2, batch_size):
+    fast, plain = _filled_level(eta, action_l2=action_l2), _filled_level(eta, action_l2=action_l2)
+    stats = fast.update(12, batch_size)
+    _plain_update(plain, 12, batch_size)
+    assert all(np.isfinite(v) for v in stats.values())
     for a, b in zip(_weights(fast), _weights(plain), strict=True):
         assert torch.equal(a, b)
     history = [(n.err_min, n.err_max) for n in (fast.normaliser, plain.normaliser)]
@@ -208,3 +225,44 @@ def test_automatic_side_by_side_gives_the_same_run(tmp_path):
             assert trainer._side_by_side.decided is not None  # it chose within the run
     for a, b in zip(*runs, strict=True):
         assert torch.equal(a, b)
+
+
+def test_flat_adam_is_torch_adam_and_keeps_its_checkpoint_layout():
+    torch.manual_seed(0)
+    nets = [mlp(7, (16, 16), 3) for _ in range(3)]
+    for net in nets[1:]:
+        net.load_state_dict(nets[0].state_dict())
+    plain = torch.optim.Adam(nets[0].parameters(), lr=1e-3)
+    flat = FlatAdam(nets[1], lr=1e-3)
+
+    def step(grads: list[torch.Tensor]) -> None:
+        for p, g in zip(nets[0].parameters(), grads, strict=True):
+            p.grad = g.clone()
+        plain.step()
+        for p, g in zip(nets[1].parameters(), grads, strict=True):
+            p.grad.copy_(g)  # in place: p.grad is a view of the flat gradient
+        flat.step()
+
+    for i in range(20):
+        step([torch.randn_like(p) * 10.0 ** (i % 7 - 4) for p in nets[0].parameters()])
+    for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        assert torch.equal(a, b)
+    ours, theirs = flat.state_dict(), plain.state_dict()
+    assert ours["param_groups"] == theirs["param_groups"]
+    assert ours["state"].keys() == theirs["state"].keys()
+    for i, moments in theirs["state"].items():
+        for key, value in moments.items():
+            assert torch.equal(ours["state"][i][key], value)
+
+    # A per-tensor state (a checkpoint of either) continues bitwise in a fresh FlatAdam.
+    resumed = FlatAdam(nets[2], lr=1e-3)
+    nets[2].load_state_dict(nets[0].state_dict())
+    resumed.load_state_dict(theirs)
+    flat = resumed
+    nets[1] = nets[2]
+    for _ in range(5):
+        step([torch.randn_like(p) for p in nets[0].parameters()])
+    for a, b in zip(nets[0].parameters(), nets[2].parameters(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="tensors"):
+        FlatAdam(mlp(7, (16,), 3), lr=1e-3).load_state_dict(theirs)

@@ -14,6 +14,7 @@ from chac import losses
 from chac.curiosity import CuriosityNormaliser, mix_rewards
 from chac.errors import NonFiniteError
 from chac.networks import Actor, Critic, ForwardModel, surprise
+from chac.optim import FlatAdam
 from chac.replay_buffer import ReplayBuffer
 from chac.transitions import Transition
 
@@ -69,17 +70,16 @@ class Level:
         self.actor = Actor(state_dim, goal_dim, offset_t, half_t, settings.hidden).to(device)
         self.critic = Critic(state_dim, goal_dim, action_dim, settings.horizon, settings.hidden)
         self.critic.to(device)
-        self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=settings.actor_lr)
-        self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=settings.critic_lr)
+        # After .to(device): FlatAdam makes the parameters views of one vector per network.
+        self.actor_optim = FlatAdam(self.actor, lr=settings.actor_lr)
+        self.critic_optim = FlatAdam(self.critic, lr=settings.critic_lr)
         # With eta = 1 curiosity has no weight, so plain HAC builds no forward model at all.
         self.curious = settings.eta < 1.0
         self.forward_model: ForwardModel | None = None
         if self.curious:
             self.forward_model = ForwardModel(state_dim, action_dim, settings.forward_model_hidden)
             self.forward_model.to(device)
-            self.forward_model_optim = torch.optim.Adam(
-                self.forward_model.parameters(), lr=settings.forward_model_lr
-            )
+            self.forward_model_optim = FlatAdam(self.forward_model, lr=settings.forward_model_lr)
         self.normaliser = CuriosityNormaliser()
         self.buffer = ReplayBuffer(settings.buffer_capacity, state_dim, action_dim, goal_dim)
 
@@ -131,54 +131,63 @@ class Level:
         s = self.settings
         sums = torch.zeros(5, device=self.device)
         curiosity_min, curiosity_max = float("inf"), float("-inf")
-        for idx in batches:
-            b = self.buffer.gather(idx)
-            state, action, reward, next_state, goal, done = (
-                torch.from_numpy(x).to(self.device)
-                for x in (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
-            )
-            if self.curious:
-                assert self.forward_model is not None
-                # The forward model is not changed by the critic's and actor's updates, so this one
-                # prediction serves both the curiosity of the batch and, later, the model's own loss.
-                predicted_next = self.forward_model(state, action)
-                r_c = self.normaliser(surprise(predicted_next.detach(), next_state))
-                reward = mix_rewards(reward, r_c, s.eta)
-                curiosity_min = min(curiosity_min, float(r_c.min()))
-                curiosity_max = max(curiosity_max, float(r_c.max()))
+        # Gradients are written by the networks' own backward passes (chac.networks.Linears), so
+        # nothing here needs autograd's graph.
+        with torch.no_grad():
+            for idx in batches:
+                b = self.buffer.gather(idx)
+                state, action, reward, next_state, goal, done = (
+                    torch.from_numpy(x).to(self.device)
+                    for x in (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
+                )
+                if self.curious:
+                    assert self.forward_model is not None
+                    # The forward model is not changed by the critic's and actor's updates, so this
+                    # one prediction serves both the batch's curiosity and, later, the model's loss.
+                    predicted_next, fm_saved = self.forward_model.forward_for_grad(state, action)
+                    r_c = self.normaliser(surprise(predicted_next, next_state))
+                    reward = mix_rewards(reward, r_c, s.eta)
+                    curiosity_min = min(curiosity_min, float(r_c.min()))
+                    curiosity_max = max(curiosity_max, float(r_c.max()))
 
-            with torch.no_grad():
+                # Critic: towards r + gamma * Q(s', pi(s')), with the networks as they are now.
                 next_q = self.critic(next_state, goal, self.actor(next_state, goal))
                 target = losses.critic_target(reward, next_q, done, s.gamma, s.horizon)
-            q = self.critic(state, goal, action)
-            critic_loss = losses.critic_loss(q, target)
-            self.critic_optim.zero_grad(set_to_none=True)
-            critic_loss.backward()
-            self.critic_optim.step()
+                q, critic_saved = self.critic.forward_for_grad(state, goal, action)
+                critic_loss = losses.critic_loss(q, target)
+                self.critic.backward(losses.critic_loss_grad(q, target), critic_saved)
+                self.critic_optim.step()
 
-            self.critic.requires_grad_(False)
-            policy_action = self.actor(state, goal)
-            actor_loss = losses.actor_loss(self.critic(state, goal, policy_action))
-            if s.action_l2 > 0.0:
-                actor_loss = actor_loss + s.action_l2 * losses.action_penalty(
-                    policy_action, self.actor.offset, self.actor.half_range
+                # Actor: up the gradient of the updated critic; the critic's weights stay as they are.
+                policy_action, actor_saved = self.actor.forward_for_grad(state, goal)
+                q_of_policy, critic_saved = self.critic.forward_for_grad(state, goal, policy_action)
+                actor_loss = losses.actor_loss(q_of_policy)
+                grad_action = self.critic.backward(
+                    losses.actor_loss_grad(q_of_policy), critic_saved, weights=False
                 )
-            self.actor_optim.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            self.actor_optim.step()
-            self.critic.requires_grad_(True)
+                if s.action_l2 > 0.0:
+                    offset, half_range = self.actor.offset, self.actor.half_range
+                    actor_loss = actor_loss + s.action_l2 * losses.action_penalty(
+                        policy_action, offset, half_range
+                    )
+                    grad_action = grad_action + losses.action_penalty_grad(
+                        policy_action, offset, half_range, s.action_l2
+                    )
+                self.actor.backward(grad_action, actor_saved)
+                self.actor_optim.step()
 
-            stats = [q.detach().mean(), critic_loss.detach(), actor_loss.detach()]
-            if self.curious:
-                assert self.forward_model is not None
-                fm_loss = losses.forward_model_loss(predicted_next, next_state)
-                self.forward_model_optim.zero_grad(set_to_none=True)
-                fm_loss.backward()
-                self.forward_model_optim.step()
-                stats += [fm_loss.detach(), r_c.mean()]
-            else:
-                stats += [torch.zeros((), device=self.device)] * 2
-            sums += torch.stack(stats)
+                stats = [q.mean(), critic_loss, actor_loss]
+                if self.curious:
+                    assert self.forward_model is not None
+                    fm_loss = losses.forward_model_loss(predicted_next, next_state)
+                    self.forward_model.backward(
+                        losses.forward_model_loss_grad(predicted_next, next_state), fm_saved
+                    )
+                    self.forward_model_optim.step()
+                    stats += [fm_loss, r_c.mean()]
+                else:
+                    stats += [torch.zeros((), device=self.device)] * 2
+                sums += torch.stack(stats)
         if not bool(torch.isfinite(sums).all()):
             names = ["Q", "critic loss", "actor loss", "forward-model loss", "curiosity"]
             bad = [n for n, v in zip(names, sums.tolist(), strict=True) if not math.isfinite(v)]

@@ -1,4 +1,11 @@
-"""The three networks of a level: actor, bounded critic and forward model."""
+"""The three networks of a level: actor, bounded critic and forward model.
+
+Each network has two ways to run. ``forward`` is the plain module call (acting, evaluation, and
+the critic's target). ``forward_for_grad`` and ``backward`` are the training steps' path: the
+forward pass keeps what its backward pass needs, and the backward pass writes the parameter
+gradients into ``p.grad`` in place (see :class:`chac.optim.FlatAdam`), by calling the kernels that
+autograd itself would (:class:`Linears`).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +15,8 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 from torch import nn
+
+aten = torch.ops.aten
 
 Q_INIT = -0.067
 """Initial Q value of every critic (HAC's choice: a little below 0, the best return)."""
@@ -27,6 +36,52 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+class Linears:
+    """The forward and backward passes of an :func:`mlp`, written out for the training steps.
+
+    At chac's sizes (batch 1024, 64-wide layers) autograd's recording and replaying of the graph
+    costs about as much as the arithmetic. These are the kernels autograd runs for
+    ``Linear``/``ReLU`` (``addmm`` forward; ``mm`` and ``sum`` for the gradients;
+    ``threshold_backward`` for ReLU), called directly, so the results are bitwise autograd's
+    (tests/test_speed_equivalence.py compares every update with an autograd loop).
+    """
+
+    def __init__(self, net: nn.Sequential):
+        self.layers = tuple(m for m in net if isinstance(m, nn.Linear))
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """The output and the input of every layer (which the backward pass needs)."""
+        inputs = []
+        *hidden, head = self.layers
+        for layer in hidden:
+            inputs.append(x)
+            x = torch.addmm(layer.bias, x, layer.weight.t()).relu_()
+        inputs.append(x)
+        return torch.addmm(head.bias, x, head.weight.t()), inputs
+
+    def backward(
+        self,
+        grad_out: torch.Tensor,
+        inputs: list[torch.Tensor],
+        weights: bool = True,
+        input_grad: bool = False,
+    ) -> torch.Tensor | None:
+        """Write d(loss)/d(parameters) into each ``p.grad`` (if ``weights``); return d(loss)/d(input)
+        if ``input_grad``. ``grad_out`` is d(loss)/d(output)."""
+        grad = grad_out
+        for i in range(len(self.layers) - 1, -1, -1):
+            layer, x = self.layers[i], inputs[i]
+            if weights:
+                torch.mm(grad.t(), x, out=layer.weight.grad)
+                torch.sum(grad, 0, out=layer.bias.grad)
+            if i == 0 and not input_grad:
+                return None
+            grad = grad.mm(layer.weight)
+            if i > 0:  # through the ReLU whose output is this layer's input
+                grad = aten.threshold_backward(grad, x, 0)
+        return grad
+
+
 class Actor(nn.Module):
     """pi(state, goal) -> action in [offset - half_range, offset + half_range] via tanh."""
 
@@ -42,10 +97,21 @@ class Actor(nn.Module):
         self.net = mlp(state_dim + goal_dim, hidden, offset.shape[0])
         self.register_buffer("offset", offset.clone().float())
         self.register_buffer("half_range", half_range.clone().float())
-        self._linears = tuple(m for m in self.net if isinstance(m, nn.Linear))
+        self.linears = Linears(self.net)
 
     def forward(self, state: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(torch.cat([state, goal], dim=-1))) * self.half_range + self.offset
+
+    def forward_for_grad(self, state: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, tuple]:
+        """:meth:`forward` on a batch, and what :meth:`backward` needs."""
+        out, inputs = self.linears.forward(torch.cat([state, goal], dim=-1))
+        squashed = torch.tanh(out)
+        return squashed * self.half_range + self.offset, (inputs, squashed)
+
+    def backward(self, grad_action: torch.Tensor, saved: tuple) -> None:
+        """Write d(loss)/d(parameters) into ``p.grad``, given d(loss)/d(action)."""
+        inputs, squashed = saved
+        self.linears.backward(aten.tanh_backward(grad_action * self.half_range, squashed), inputs)
 
     @torch.inference_mode()
     def act(self, state: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -56,7 +122,7 @@ class Actor(nn.Module):
         ``forward`` cost three times as much as the arithmetic.
         """
         x = torch.from_numpy(np.concatenate((state, goal)).astype(np.float32))
-        *hidden, head = self._linears
+        *hidden, head = self.linears.layers
         for layer in hidden:
             x = torch.addmv(layer.bias, layer.weight, x).relu_()
         x = torch.addmv(head.bias, head.weight, x).tanh_().mul_(self.half_range).add_(self.offset)
@@ -87,10 +153,27 @@ class Critic(nn.Module):
         self.net = mlp(state_dim + goal_dim + action_dim, hidden, 1)
         self.horizon = float(horizon)
         self.bias = q_bias(horizon)
+        self.linears = Linears(self.net)
 
     def forward(self, state: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         x = self.net(torch.cat([state, goal, action], dim=-1)).squeeze(-1)
         return torch.sigmoid(x + self.bias) * -self.horizon
+
+    def forward_for_grad(
+        self, state: torch.Tensor, goal: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, tuple]:
+        """:meth:`forward` on a batch, and what :meth:`backward` needs."""
+        out, inputs = self.linears.forward(torch.cat([state, goal, action], dim=-1))
+        squashed = torch.sigmoid(out.squeeze(-1) + self.bias)
+        return squashed * -self.horizon, (inputs, squashed, action.shape[-1])
+
+    def backward(self, grad_q: torch.Tensor, saved: tuple, weights: bool = True) -> torch.Tensor | None:
+        """Write d(loss)/d(parameters) into ``p.grad`` (if ``weights``), given d(loss)/d(Q); without
+        ``weights`` return d(loss)/d(action) instead (the actor's update)."""
+        inputs, squashed, action_dim = saved
+        grad_out = aten.sigmoid_backward(grad_q * -self.horizon, squashed).unsqueeze(-1)
+        grad_input = self.linears.backward(grad_out, inputs, weights=weights, input_grad=not weights)
+        return None if grad_input is None else grad_input[:, -action_dim:]
 
 
 class ForwardModel(nn.Module):
@@ -105,9 +188,19 @@ class ForwardModel(nn.Module):
         self.net = mlp(state_dim + action_dim, hidden, state_dim)
         # The small head suits Q; a forward model predicts states of any scale, so use the default.
         self.net[-1].reset_parameters()
+        self.linears = Linears(self.net)
 
     def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([state, action], dim=-1))
+
+    def forward_for_grad(self, state: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, tuple]:
+        """:meth:`forward` on a batch, and what :meth:`backward` needs."""
+        predicted_next, inputs = self.linears.forward(torch.cat([state, action], dim=-1))
+        return predicted_next, (inputs,)
+
+    def backward(self, grad_predicted: torch.Tensor, saved: tuple) -> None:
+        """Write d(loss)/d(parameters) into ``p.grad``, given d(loss)/d(predicted next state)."""
+        self.linears.backward(grad_predicted, saved[0])
 
     def prediction_error(
         self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor

@@ -1,0 +1,73 @@
+"""Milliseconds per gradient update of one chac level, against the plain PyTorch floor.
+
+A level-0 learner with the shapes of ``chac/AntFourRooms-v0`` (state 29, goal 5, action 8; actor
+and critic 3x64, forward model 3x256, batch 1024) on a replay filled with random transitions.
+``Level.update`` is timed in rounds of 40 updates (the schedule's updates per episode), with eta 1
+(HAC: critic and actor) and eta 0.5 (CHAC: also the forward model), alternating with
+:func:`floors.update_floor`, the same updates as autograd's tight loop. Uses only the ``Level``
+API every chac version has, so ``PYTHONPATH=/tmp/before/src`` times an older checkout. Prints one
+JSON line: per eta the median ms per update of chac and of the floor, and their ratio.
+
+Usage: ``python benchmarks/update_cost.py [--rounds 5]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+import torch
+from floors import machine, update_floor
+
+import chac
+from chac.level import Level, LevelSettings
+
+STATE, GOAL, ACTION, HORIZON, BATCH, UPDATES = 29, 5, 8, 27, 1024, 40
+
+
+def filled_level(eta: float, transitions: int = 20_000, seed: int = 0) -> Level:
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    settings = LevelSettings(horizon=HORIZON, buffer_capacity=transitions, eta=eta)
+    level = Level(0, STATE, GOAL, np.zeros(ACTION), np.ones(ACTION), settings, torch.device("cpu"), rng)
+    for _ in range(transitions):
+        reward = float(rng.random() < 0.1) - 1.0
+        level.buffer.add(
+            rng.normal(size=STATE), rng.uniform(-1, 1, ACTION), reward, rng.normal(size=STATE),
+            rng.normal(size=GOAL), reward == 0.0,
+        )
+    return level
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of 40 updates, each way")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    out: dict[str, object] = {"benchmark": "update_cost", "chac": chac.__version__, **machine()}
+    for eta in (1.0, 0.5):
+        level = filled_level(eta)
+        level.update(UPDATES, BATCH)  # warm-up: allocator, kernels' first calls
+        ours, floor = [], []
+        for _ in range(args.rounds):
+            start = time.perf_counter()
+            level.update(UPDATES, BATCH)
+            ours.append((time.perf_counter() - start) / UPDATES * 1e3)
+            seconds = update_floor(STATE, GOAL, ACTION, UPDATES, curious=eta < 1.0, horizon=HORIZON, eta=eta)
+            floor.append(seconds / UPDATES * 1e3)
+        key = f"eta_{eta:g}"
+        out[key] = {
+            "chac_ms": round(statistics.median(ours), 3),
+            "floor_ms": round(statistics.median(floor), 3),
+            "ratio": round(statistics.median(ours) / statistics.median(floor), 3),
+            "chac_ms_all": [round(v, 3) for v in ours],
+            "floor_ms_all": [round(v, 3) for v in floor],
+        }
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
