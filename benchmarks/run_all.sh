@@ -9,8 +9,10 @@ PY=${PYTHON:-python}
 run() { "$PY" "$@" | tee -a "$OUT"; }
 run env_speed.py --env chac/AntFourRooms-v0
 if [ -n "${BEFORE:-}" ]; then  # a checkout of the code before the speed work, e.g. /tmp/before
+  PYTHONPATH="$BEFORE/src" run update_cost.py
   PYTHONPATH="$BEFORE/src" run episode_time.py
 fi
+run update_cost.py
 run episode_time.py
 run overhead.py --episodes 20 --update-threads 1
 run overhead.py --episodes 20

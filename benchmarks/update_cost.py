@@ -4,9 +4,12 @@ A level-0 learner with the shapes of ``chac/AntFourRooms-v0`` (state 29, goal 5,
 and critic 3x64, forward model 3x256, batch 1024) on a replay filled with random transitions.
 ``Level.update`` is timed in rounds of 40 updates (the schedule's updates per episode), with eta 1
 (HAC: critic and actor) and eta 0.5 (CHAC: also the forward model), alternating with
-:func:`floors.update_floor`, the same updates as autograd's tight loop. Uses only the ``Level``
-API every chac version has, so ``PYTHONPATH=/tmp/before/src`` times an older checkout. Prints one
-JSON line: per eta the median ms per update of chac and of the floor, and their ratio.
+:func:`floors.update_floor`, the same updates as autograd's tight loop. ``matmul_ms`` is the cost
+of the update's matrix products alone: torch.profiler records the shape of every ``mm``/``addmm``
+of one update, which are then replayed on random tensors (the arithmetic no implementation of
+these networks at this batch avoids). Uses only the ``Level`` API every chac version has, so
+``PYTHONPATH=/tmp/before/src`` times an older checkout. Prints one JSON line: per eta the median
+ms per update of chac, of the floor and of the matrix products, and chac / floor.
 
 Usage: ``python benchmarks/update_cost.py [--rounds 5]``
 """
@@ -42,6 +45,27 @@ def filled_level(eta: float, transitions: int = 20_000, seed: int = 0) -> Level:
     return level
 
 
+def matmul_ms(level: Level, repeats: int = 20) -> float:
+    """Milliseconds of the matrix products of one ``level.update``, replayed on random tensors."""
+    with torch.profiler.profile(record_shapes=True) as prof:
+        level.update(1, BATCH)
+    products = []
+    for event in prof.events():
+        if event.name in ("aten::mm", "aten::addmm"):
+            shapes = [s for s in event.input_shapes if s][:3]
+            if event.name == "aten::mm":
+                shapes = shapes[:2]
+            products.append([torch.randn(*shape) for shape in shapes])
+    replay = [(torch.addmm if len(args) == 3 else torch.mm, args) for args in products]
+    for op, args in replay:  # warm-up
+        op(*args)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        for op, args in replay:
+            op(*args)
+    return (time.perf_counter() - start) / repeats * 1e3
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5, help="rounds of 40 updates, each way")
@@ -62,6 +86,7 @@ def main() -> None:
         out[key] = {
             "chac_ms": round(statistics.median(ours), 3),
             "floor_ms": round(statistics.median(floor), 3),
+            "matmul_ms": round(matmul_ms(level), 3),
             "ratio": round(statistics.median(ours) / statistics.median(floor), 3),
             "chac_ms_all": [round(v, 3) for v in ours],
             "floor_ms_all": [round(v, 3) for v in floor],

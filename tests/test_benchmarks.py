@@ -49,6 +49,13 @@ def test_episode_time_benchmark():
     assert row["episode_s"] > 0 and row["actions_per_episode"] > 0
 
 
+def test_update_cost_benchmark():
+    row = run_script("update_cost.py", "--rounds", "1")
+    for eta in ("eta_1", "eta_0.5"):
+        assert 0 < row[eta]["matmul_ms"] < row[eta]["chac_ms"]
+        assert row[eta]["floor_ms"] > 0 and len(row[eta]["chac_ms_all"]) == 1
+
+
 def peer_worker(kind: str) -> dict:
     """One measurement of benchmarks/peer_sb3.py's worker (H = 20, one timed episode)."""
     command = [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", kind, "--horizons", "20"]
