@@ -71,7 +71,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="rounds of 40 updates, each way")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    out: dict[str, object] = {"benchmark": "update_cost", "chac": chac.__version__, **machine()}
+    out: dict[str, object] = {"benchmark": "update_cost", "chac": chac.__file__, **machine()}
     for eta in (1.0, 0.5):
         level = filled_level(eta)
         level.update(UPDATES, BATCH)  # warm-up: allocator, kernels' first calls

@@ -11,7 +11,7 @@ import torch
 from chac import losses
 from chac.config import TrainConfig
 from chac.level import Level, LevelSettings
-from chac.networks import Actor, mlp
+from chac.networks import Actor, Linears, mlp
 from chac.optim import FlatAdam
 from chac.sweep import plan
 from chac.trainer import Trainer, update_workers
@@ -28,6 +28,26 @@ def test_actor_act_is_bitwise_forward():
         fast = actor.act(state, goal)
         assert fast.dtype == np.float64
         np.testing.assert_array_equal(fast, plain.numpy().astype(np.float64))
+
+
+def test_linears_are_autograds_forward_and_backward():
+    torch.manual_seed(0)
+    net = mlp(5, (16, 8), 3)
+    x = torch.randn(32, 5, requires_grad=True)
+    grad_out = torch.randn(32, 3)
+    out = net(x)
+    out.backward(grad_out)
+    expected = [p.grad.clone() for p in net.parameters()]
+    for p in net.parameters():
+        p.grad = None  # not under FlatAdam: backward allocates the gradients
+    linears = Linears(net)
+    with torch.no_grad():
+        ours, inputs = linears.forward(x.detach())
+        grad_x = linears.backward(grad_out, inputs, input_grad=True)
+        assert linears.backward(grad_out, inputs) is None
+    assert torch.equal(ours, out.detach()) and torch.equal(grad_x, x.grad)
+    for p, g in zip(net.parameters(), expected, strict=True):
+        assert torch.equal(p.grad, g)
 
 
 def _filled_level(eta: float, seed: int = 0, action_l2: float = 0.0) -> Level:

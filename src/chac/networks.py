@@ -72,6 +72,9 @@ class Linears:
         for i in range(len(self.layers) - 1, -1, -1):
             layer, x = self.layers[i], inputs[i]
             if weights:
+                if layer.weight.grad is None:  # a network not under chac.optim.FlatAdam
+                    layer.weight.grad = torch.empty_like(layer.weight)
+                    layer.bias.grad = torch.empty_like(layer.bias)
                 torch.mm(grad.t(), x, out=layer.weight.grad)
                 torch.sum(grad, 0, out=layer.bias.grad)
             if i == 0 and not input_grad:
