@@ -58,6 +58,7 @@ def main() -> None:
                 "chac": chac.__file__,
                 "eta": args.eta,
                 "episodes": args.episodes,
+                "update_threads": args.update_threads if "update_threads" in values else None,
                 "env_steps": trainer.env_steps,
                 "sha256": digest.hexdigest(),
                 "torch": torch.__version__,

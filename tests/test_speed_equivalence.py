@@ -39,7 +39,7 @@ def test_linears_are_autograds_forward_and_backward():
     out.backward(grad_out)
     expected = [p.grad.clone() for p in net.parameters()]
     for p in net.parameters():
-        p.grad = None  # not under FlatAdam: backward allocates the gradients
+        p.grad = torch.full_like(p, float("nan"))  # backward must overwrite every element
     linears = Linears(net)
     with torch.no_grad():
         ours, inputs = linears.forward(x.detach())
@@ -116,7 +116,9 @@ def _weights(level: Level) -> list[torch.Tensor]:
     return [p.detach().clone() for net in nets for p in net.parameters()]
 
 
-@pytest.mark.parametrize(("eta", "action_l2", "batch_size"), [(0.5, 0.0, 64), (1.0, 0.0, 64), (0.5, 1.0, 50)])
+@pytest.mark.parametrize(
+    ("eta", "action_l2", "batch_size"), [(0.5, 0.0, 64), (1.0, 0.0, 64), (1.0, 0.0, 50), (0.5, 1.0, 50)]
+)
 def test_level_update_is_bitwise_the_plain_loop(eta, action_l2, batch_size):
     fast, plain = _filled_level(eta, action_l2=action_l2), _filled_level(eta, action_l2=action_l2)
     stats = fast.update(12, batch_size)
@@ -247,24 +249,25 @@ def test_automatic_side_by_side_gives_the_same_run(tmp_path):
         assert torch.equal(a, b)
 
 
-def test_flat_adam_is_torch_adam_and_keeps_its_checkpoint_layout():
+@pytest.mark.parametrize("hidden", [(16, 16), (13, 5)])
+def test_flat_adam_is_torch_adam_and_keeps_its_checkpoint_layout(hidden):
     torch.manual_seed(0)
-    nets = [mlp(7, (16, 16), 3) for _ in range(3)]
+    nets = [mlp(7, hidden, 3) for _ in range(3)]
     for net in nets[1:]:
         net.load_state_dict(nets[0].state_dict())
     plain = torch.optim.Adam(nets[0].parameters(), lr=1e-3)
     flat = FlatAdam(nets[1], lr=1e-3)
 
-    def step(grads: list[torch.Tensor]) -> None:
+    def step(flat_net: torch.nn.Module, flat_optim: FlatAdam, grads: list[torch.Tensor]) -> None:
         for p, g in zip(nets[0].parameters(), grads, strict=True):
             p.grad = g.clone()
         plain.step()
-        for p, g in zip(nets[1].parameters(), grads, strict=True):
+        for p, g in zip(flat_net.parameters(), grads, strict=True):
             p.grad.copy_(g)  # in place: p.grad is a view of the flat gradient
-        flat.step()
+        flat_optim.step()
 
     for i in range(20):
-        step([torch.randn_like(p) * 10.0 ** (i % 7 - 4) for p in nets[0].parameters()])
+        step(nets[1], flat, [torch.randn_like(p) * 10.0 ** (i % 7 - 4) for p in nets[0].parameters()])
     for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
         assert torch.equal(a, b)
     ours, theirs = flat.state_dict(), plain.state_dict()
@@ -278,11 +281,26 @@ def test_flat_adam_is_torch_adam_and_keeps_its_checkpoint_layout():
     resumed = FlatAdam(nets[2], lr=1e-3)
     nets[2].load_state_dict(nets[0].state_dict())
     resumed.load_state_dict(theirs)
-    flat = resumed
-    nets[1] = nets[2]
     for _ in range(5):
-        step([torch.randn_like(p) for p in nets[0].parameters()])
+        step(nets[2], resumed, [torch.randn_like(p) for p in nets[0].parameters()])
     for a, b in zip(nets[0].parameters(), nets[2].parameters(), strict=True):
         assert torch.equal(a, b)
     with pytest.raises(ValueError, match="tensors"):
         FlatAdam(mlp(7, (16,), 3), lr=1e-3).load_state_dict(theirs)
+
+
+def test_broken_views_are_an_error_not_a_silent_loss():
+    level = _filled_level(1.0)
+    level.update(2, 32)
+    level.actor.zero_grad()  # sets every p.grad to None: the flat gradient would go stale
+    with pytest.raises(RuntimeError, match="no longer a view"):
+        level.update(2, 32)
+    linears = Linears(mlp(3, (4,), 2))
+    with torch.no_grad():
+        out, inputs = linears.forward(torch.randn(5, 3))
+        with pytest.raises(RuntimeError, match="None"):
+            linears.backward(torch.ones_like(out), inputs)
+        with pytest.raises(ValueError, match="computes nothing"):
+            linears.backward(torch.ones_like(out), inputs, weights=False)
+    with pytest.raises(ValueError, match="Linear/ReLU"):
+        Linears(torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Tanh(), torch.nn.Linear(4, 2)))

@@ -129,6 +129,8 @@ class Level:
         elif batches.shape != (n_updates, batch_size):
             raise ValueError(f"batches of shape {batches.shape}, expected {(n_updates, batch_size)}")
         s = self.settings
+        for optim in self._optims():
+            optim.check_views()
         sums = torch.zeros(5, device=self.device)
         curiosity_min, curiosity_max = float("inf"), float("-inf")
         # Gradients are written by the networks' own backward passes (chac.networks.Linears), so
@@ -160,10 +162,10 @@ class Level:
 
                 # Actor: up the gradient of the updated critic; the critic's weights stay as they are.
                 policy_action, actor_saved = self.actor.forward_for_grad(state, goal)
-                q_of_policy, critic_saved = self.critic.forward_for_grad(state, goal, policy_action)
+                q_of_policy, policy_q_saved = self.critic.forward_for_grad(state, goal, policy_action)
                 actor_loss = losses.actor_loss(q_of_policy)
                 grad_action = self.critic.backward(
-                    losses.actor_loss_grad(q_of_policy), critic_saved, weights=False
+                    losses.actor_loss_grad(q_of_policy), policy_q_saved, weights=False
                 )
                 if s.action_l2 > 0.0:
                     offset, half_range = self.actor.offset, self.actor.half_range
@@ -202,6 +204,12 @@ class Level:
                 curiosity_max=curiosity_max,
             )
         return out
+
+    def _optims(self) -> list[FlatAdam]:
+        optims = [self.actor_optim, self.critic_optim]
+        if self.forward_model is not None:
+            optims.append(self.forward_model_optim)
+        return optims
 
     # --- checkpoints -------------------------------------------------------------------------
     def policy_state_dict(self) -> dict[str, Any]:

@@ -39,12 +39,21 @@ def forward_model_loss(predicted_next: torch.Tensor, next_state: torch.Tensor) -
 
 
 # --- their gradients, for the hand-written backward passes (chac.networks.Linears) ---------------
-# Each is the kernel autograd runs for the loss above, so the updates are bitwise autograd's.
+# Each runs the same operations, in the same order, as autograd's backward of the loss above, so
+# the updates are bitwise autograd's.
+
+MEAN_REDUCTION = 1
+"""ATen's code for reduction="mean" (``mse_loss_backward`` takes the code, not the name)."""
+
+
+def _mse_loss_grad(predicted: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """d(F.mse_loss(predicted, target))/d(predicted)."""
+    return torch.ops.aten.mse_loss_backward(predicted.new_ones(()), predicted, target, MEAN_REDUCTION)
 
 
 def critic_loss_grad(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """d(critic_loss)/d(q)."""
-    return torch.ops.aten.mse_loss_backward(torch.ones((), device=q.device), q, target, 1)
+    return _mse_loss_grad(q, target)
 
 
 def actor_loss_grad(q_of_policy: torch.Tensor) -> torch.Tensor:
@@ -62,4 +71,4 @@ def action_penalty_grad(
 
 def forward_model_loss_grad(predicted_next: torch.Tensor, next_state: torch.Tensor) -> torch.Tensor:
     """d(forward_model_loss)/d(predicted_next)."""
-    return critic_loss_grad(predicted_next, next_state)
+    return _mse_loss_grad(predicted_next, next_state)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -43,11 +44,16 @@ class Linears:
     costs about as much as the arithmetic. These are the kernels autograd runs for
     ``Linear``/``ReLU`` (``addmm`` forward; ``mm`` and ``sum`` for the gradients;
     ``threshold_backward`` for ReLU), called directly, so the results are bitwise autograd's
-    (tests/test_speed_equivalence.py compares every update with an autograd loop).
+    (tests/test_speed_equivalence.py compares them, and whole updates, with autograd).
     """
 
     def __init__(self, net: nn.Sequential):
         self.layers = tuple(m for m in net if isinstance(m, nn.Linear))
+        # The passes below are those of mlp()'s shape: Linear, ReLU, ..., Linear, with biases.
+        kinds = [type(m) for m in net]
+        expected = [nn.Linear, nn.ReLU] * (len(self.layers) - 1) + [nn.Linear]
+        if kinds != expected or any(layer.bias is None for layer in self.layers):
+            raise ValueError(f"Linears needs Linear/ReLU layers with biases, as mlp() builds, not {kinds}")
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """The output and the input of every layer (which the backward pass needs)."""
@@ -67,14 +73,19 @@ class Linears:
         input_grad: bool = False,
     ) -> torch.Tensor | None:
         """Write d(loss)/d(parameters) into each ``p.grad`` (if ``weights``); return d(loss)/d(input)
-        if ``input_grad``. ``grad_out`` is d(loss)/d(output)."""
+        if ``input_grad``. ``grad_out`` is d(loss)/d(output).
+
+        The gradients are written in place, into tensors that must exist (:class:`chac.optim.FlatAdam`
+        makes them views of its flat gradient), so that no step reads a stale one.
+        """
+        if not (weights or input_grad):
+            raise ValueError("Linears.backward with neither weights nor input_grad computes nothing")
         grad = grad_out
         for i in range(len(self.layers) - 1, -1, -1):
             layer, x = self.layers[i], inputs[i]
             if weights:
-                if layer.weight.grad is None:  # a network not under chac.optim.FlatAdam
-                    layer.weight.grad = torch.empty_like(layer.weight)
-                    layer.bias.grad = torch.empty_like(layer.bias)
+                if layer.weight.grad is None or layer.bias.grad is None:
+                    raise RuntimeError("Linears.backward writes into p.grad, which is None: allocate it")
                 torch.mm(grad.t(), x, out=layer.weight.grad)
                 torch.sum(grad, 0, out=layer.bias.grad)
             if i == 0 and not input_grad:
@@ -83,6 +94,21 @@ class Linears:
             if i > 0:  # through the ReLU whose output is this layer's input
                 grad = aten.threshold_backward(grad, x, 0)
         return grad
+
+
+class ActorSaved(NamedTuple):
+    """What :meth:`Actor.backward` needs from :meth:`Actor.forward_for_grad`."""
+
+    inputs: list[torch.Tensor]
+    tanh_out: torch.Tensor
+
+
+class CriticSaved(NamedTuple):
+    """What :meth:`Critic.backward` needs from :meth:`Critic.forward_for_grad`."""
+
+    inputs: list[torch.Tensor]
+    sigmoid_out: torch.Tensor
+    action_dim: int
 
 
 class Actor(nn.Module):
@@ -105,16 +131,16 @@ class Actor(nn.Module):
     def forward(self, state: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(torch.cat([state, goal], dim=-1))) * self.half_range + self.offset
 
-    def forward_for_grad(self, state: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, tuple]:
+    def forward_for_grad(self, state: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, ActorSaved]:
         """:meth:`forward` on a batch, and what :meth:`backward` needs."""
         out, inputs = self.linears.forward(torch.cat([state, goal], dim=-1))
-        squashed = torch.tanh(out)
-        return squashed * self.half_range + self.offset, (inputs, squashed)
+        tanh_out = torch.tanh(out)
+        return tanh_out * self.half_range + self.offset, ActorSaved(inputs, tanh_out)
 
-    def backward(self, grad_action: torch.Tensor, saved: tuple) -> None:
+    def backward(self, grad_action: torch.Tensor, saved: ActorSaved) -> None:
         """Write d(loss)/d(parameters) into ``p.grad``, given d(loss)/d(action)."""
-        inputs, squashed = saved
-        self.linears.backward(aten.tanh_backward(grad_action * self.half_range, squashed), inputs)
+        grad_out = aten.tanh_backward(grad_action * self.half_range, saved.tanh_out)
+        self.linears.backward(grad_out, saved.inputs)
 
     @torch.inference_mode()
     def act(self, state: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -164,19 +190,18 @@ class Critic(nn.Module):
 
     def forward_for_grad(
         self, state: torch.Tensor, goal: torch.Tensor, action: torch.Tensor
-    ) -> tuple[torch.Tensor, tuple]:
+    ) -> tuple[torch.Tensor, CriticSaved]:
         """:meth:`forward` on a batch, and what :meth:`backward` needs."""
         out, inputs = self.linears.forward(torch.cat([state, goal, action], dim=-1))
-        squashed = torch.sigmoid(out.squeeze(-1) + self.bias)
-        return squashed * -self.horizon, (inputs, squashed, action.shape[-1])
+        sigmoid_out = torch.sigmoid(out.squeeze(-1) + self.bias)
+        return sigmoid_out * -self.horizon, CriticSaved(inputs, sigmoid_out, action.shape[-1])
 
-    def backward(self, grad_q: torch.Tensor, saved: tuple, weights: bool = True) -> torch.Tensor | None:
+    def backward(self, grad_q: torch.Tensor, saved: CriticSaved, weights: bool = True) -> torch.Tensor | None:
         """Write d(loss)/d(parameters) into ``p.grad`` (if ``weights``), given d(loss)/d(Q); without
         ``weights`` return d(loss)/d(action) instead (the actor's update)."""
-        inputs, squashed, action_dim = saved
-        grad_out = aten.sigmoid_backward(grad_q * -self.horizon, squashed).unsqueeze(-1)
-        grad_input = self.linears.backward(grad_out, inputs, weights=weights, input_grad=not weights)
-        return None if grad_input is None else grad_input[:, -action_dim:]
+        grad_out = aten.sigmoid_backward(grad_q * -self.horizon, saved.sigmoid_out).unsqueeze(-1)
+        grad_input = self.linears.backward(grad_out, saved.inputs, weights=weights, input_grad=not weights)
+        return None if grad_input is None else grad_input[:, -saved.action_dim :]
 
 
 class ForwardModel(nn.Module):
@@ -196,14 +221,15 @@ class ForwardModel(nn.Module):
     def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([state, action], dim=-1))
 
-    def forward_for_grad(self, state: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, tuple]:
-        """:meth:`forward` on a batch, and what :meth:`backward` needs."""
-        predicted_next, inputs = self.linears.forward(torch.cat([state, action], dim=-1))
-        return predicted_next, (inputs,)
+    def forward_for_grad(
+        self, state: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """:meth:`forward` on a batch, and what :meth:`backward` needs (every layer's input)."""
+        return self.linears.forward(torch.cat([state, action], dim=-1))
 
-    def backward(self, grad_predicted: torch.Tensor, saved: tuple) -> None:
+    def backward(self, grad_predicted: torch.Tensor, saved: list[torch.Tensor]) -> None:
         """Write d(loss)/d(parameters) into ``p.grad``, given d(loss)/d(predicted next state)."""
-        self.linears.backward(grad_predicted, saved[0])
+        self.linears.backward(grad_predicted, saved)
 
     def prediction_error(
         self, state: torch.Tensor, action: torch.Tensor, next_state: torch.Tensor

@@ -1,9 +1,9 @@
 """Adam over one network's parameters held as views of a single flat vector.
 
-``torch.optim.Adam(net.parameters())`` runs its nine elementwise kernels once per tensor: 8 tensors
-per 3-hidden-layer network, so 72 small kernel calls per step. Adam is elementwise, so the same
+``torch.optim.Adam(net.parameters())`` runs its eight elementwise kernels (and reads its step
+count) once per tensor: 8 tensors per 3-hidden-layer network. Adam is elementwise, so the same
 kernels over the concatenation of all tensors give bitwise the same parameters (tested in
-tests/test_speed_equivalence.py) in nine calls.
+tests/test_speed_equivalence.py) in one set of calls.
 """
 
 from __future__ import annotations
@@ -13,35 +13,59 @@ from typing import Any
 import torch
 from torch import nn
 
+ALIGN = 64
+"""Each tensor starts at a multiple of this many elements (256 bytes for float32) in the flat
+vectors, the alignment that BLAS and GPU kernels choose their fastest paths by. The zero padding
+between tensors has zero gradients, which leaves it zero under Adam."""
+
 
 class FlatAdam:
     """``torch.optim.Adam`` for ``net``, whose parameters and gradients become views of two flat vectors.
 
     After construction ``p.data`` of every parameter is a view of :attr:`flat`, and ``p.grad`` a view
     of :attr:`flat_grad`: whoever computes the gradients writes them into ``p.grad`` in place, then
-    calls :meth:`step`. Build it after the network has been moved to its device (moving it again
-    would break the views).
+    calls :meth:`step`. Build it after the network has been moved to its device. Anything that
+    replaces a parameter or its gradient (``zero_grad()``, moving the network again,
+    ``load_state_dict(assign=True)``) breaks the views; :meth:`check_views` says so.
 
     :meth:`state_dict` has the per-tensor layout of ``torch.optim.Adam(net.parameters())``, so a
-    checkpoint does not depend on this layout, and :meth:`load_state_dict` reads either.
+    checkpoint does not depend on this layout (checkpoints from before it load as they are).
     """
 
     def __init__(self, net: nn.Module, lr: float):
         self.params = list(net.parameters())
-        with torch.no_grad():
-            self.flat = torch.cat([p.detach().reshape(-1) for p in self.params])
-        self.flat_grad = torch.zeros_like(self.flat)
         self._slices: list[slice] = []
-        start = 0
+        end = 0
         for p in self.params:
-            n = p.numel()
-            self._slices.append(slice(start, start + n))
-            p.data = self.flat[start : start + n].view_as(p)
-            p.grad = self.flat_grad[start : start + n].view_as(p)
-            start += n
-        self.flat.requires_grad_(True)
+            start = -(-end // ALIGN) * ALIGN
+            end = start + p.numel()
+            self._slices.append(slice(start, end))
+        first = self.params[0]
+        self.flat = torch.zeros(end, dtype=first.dtype, device=first.device)
+        self.flat_grad = torch.zeros_like(self.flat)
+        with torch.no_grad():
+            for p, part in zip(self.params, self._slices, strict=True):
+                self.flat[part].copy_(p.reshape(-1))
+                p.data = self.flat[part].view_as(p)
+                p.grad = self.flat_grad[part].view_as(p)
         self.flat.grad = self.flat_grad
         self.optim = torch.optim.Adam([self.flat], lr=lr)
+
+    def check_views(self) -> None:
+        """Raise if a parameter or gradient is no longer a view of the flat vectors (its updates would
+        be lost without a word)."""
+        if self.flat.grad is None or self.flat.grad.data_ptr() != self.flat_grad.data_ptr():
+            raise RuntimeError("FlatAdam: the flat gradient was replaced")
+        size = self.flat.element_size()
+        for p, part in zip(self.params, self._slices, strict=True):
+            offset = part.start * size
+            if p.data_ptr() != self.flat.data_ptr() + offset or p.grad is None or (
+                p.grad.data_ptr() != self.flat_grad.data_ptr() + offset
+            ):
+                raise RuntimeError(
+                    "FlatAdam: a parameter or its gradient is no longer a view of the flat vectors "
+                    "(zero_grad(), a device move or load_state_dict(assign=True) after construction?)"
+                )
 
     def step(self) -> None:
         self.optim.step()
@@ -62,11 +86,8 @@ class FlatAdam:
         return {"state": state, "param_groups": [group]}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore from :meth:`state_dict`'s per-tensor layout (or the flat one)."""
+        """Restore from :meth:`state_dict`'s per-tensor layout."""
         group = state["param_groups"][0]
-        if len(group["params"]) == 1 and len(self.params) != 1:
-            self.optim.load_state_dict(state)
-            return
         if len(group["params"]) != len(self.params):
             expected, got = len(self.params), len(group["params"])
             raise ValueError(f"optimiser state for {got} tensors, expected {expected}")
@@ -76,11 +97,11 @@ class FlatAdam:
             steps = {float(s["step"]) for s in per_tensor}
             if len(steps) != 1:
                 raise ValueError("optimiser state with different step counts per tensor")
-            flat_state[0] = {
-                "step": per_tensor[0]["step"].clone(),
-                "exp_avg": torch.cat([s["exp_avg"].reshape(-1) for s in per_tensor]),
-                "exp_avg_sq": torch.cat([s["exp_avg_sq"].reshape(-1) for s in per_tensor]),
-            }
+            moments = {key: torch.zeros_like(self.flat) for key in ("exp_avg", "exp_avg_sq")}
+            for s, part in zip(per_tensor, self._slices, strict=True):
+                for key, flat in moments.items():
+                    flat[part] = s[key].reshape(-1).to(flat)
+            flat_state[0] = {"step": per_tensor[0]["step"].clone(), **moments}
         elif any(s is not None for s in per_tensor):
             raise ValueError("optimiser state for only some of the network's tensors")
         self.optim.load_state_dict({"state": flat_state, "param_groups": [dict(group, params=[0])]})
