@@ -9,9 +9,11 @@ PY=${PYTHON:-python}
 run() { "$PY" "$@" | tee -a "$OUT"; }
 run env_speed.py --env chac/AntFourRooms-v0
 if [ -n "${BEFORE:-}" ]; then  # a checkout of the code before the speed work, e.g. /tmp/before
+  PYTHONPATH="$BEFORE/src" run weights_digest.py
   PYTHONPATH="$BEFORE/src" run update_cost.py
   PYTHONPATH="$BEFORE/src" run episode_time.py
 fi
+run weights_digest.py  # the same sha256 as BEFORE's: the speed work computes the same weights
 run update_cost.py
 run episode_time.py
 run overhead.py --episodes 20 --update-threads 1

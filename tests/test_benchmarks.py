@@ -56,6 +56,12 @@ def test_update_cost_benchmark():
         assert row[eta]["floor_ms"] > 0 and len(row[eta]["chac_ms_all"]) == 1
 
 
+def test_weights_digest_is_reproducible():
+    first, second = (run_script("weights_digest.py", "--episodes", "1", "--eta", "1") for _ in range(2))
+    assert len(first["sha256"]) == 64 and first["env_steps"] > 0
+    assert first["sha256"] == second["sha256"]
+
+
 def peer_worker(kind: str) -> dict:
     """One measurement of benchmarks/peer_sb3.py's worker (H = 20, one timed episode)."""
     command = [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", kind, "--horizons", "20"]
