@@ -1,6 +1,6 @@
 """Target 2: chac against Stable-Baselines3 DDPG + HerReplayBuffer at matched work.
 
-Both learn ``chac/AntFourRooms-v0`` with one flat goal-conditioned DDPG learner: episodes of H
+Both learn ``chac/AntFourRooms-v0`` (or ``--env``) with one flat goal-conditioned DDPG learner: episodes of H
 primitive actions, actor and critic 3x64, batch 1024, 40 gradient steps after every episode,
 Gaussian action noise 0.2 of the half-range, gamma 0.98, learning rate 1e-3, hindsight goals
 ("future", 2 per transition), the same replay capacity. chac runs as ``--levels 1 --time-scales H
@@ -31,7 +31,7 @@ ENV_ID = "chac/AntFourRooms-v0"
 BUFFER_EPISODES = 500
 
 
-def chac_worker(horizon: int, episodes: int, seed: int, threads: int = 1) -> dict[str, float]:
+def chac_worker(env_id: str, horizon: int, episodes: int, seed: int, threads: int = 1) -> dict[str, float]:
     import tempfile
 
     from chac.config import resolve
@@ -41,12 +41,13 @@ def chac_worker(horizon: int, episodes: int, seed: int, threads: int = 1) -> dic
         config, _ = resolve(
             {},
             {
-                "env": ENV_ID,
+                "env": env_id,
                 "levels": 1,
                 "time_scales": (horizon,),
                 "eta": 1.0,
                 "seed": seed,
                 "pretrain_episodes": 0,
+                "min_buffer": 0,  # update after every episode from the first, whatever H (as SB3 does)
                 "her_goals": 2,
                 "threads": threads,
                 "runs_dir": runs_dir,
@@ -64,7 +65,7 @@ def chac_worker(horizon: int, episodes: int, seed: int, threads: int = 1) -> dic
     return {"per_episode_s": elapsed / episodes, "steps_per_episode": (trainer.env_steps - steps) / episodes}
 
 
-def sb3_worker(horizon: int, episodes: int, seed: int, threads: int) -> dict[str, float]:
+def sb3_worker(env_id: str, horizon: int, episodes: int, seed: int, threads: int) -> dict[str, float]:
     import gymnasium as gym
     import numpy as np
     import torch
@@ -76,7 +77,7 @@ def sb3_worker(horizon: int, episodes: int, seed: int, threads: int) -> dict[str
 
     if threads > 0:
         torch.set_num_threads(threads)
-    env = gym.wrappers.TimeLimit(make_env(ENV_ID), max_episode_steps=horizon)
+    env = gym.wrappers.TimeLimit(make_env(env_id), max_episode_steps=horizon)
     space = env.action_space
     half_range = (space.high - space.low) / 2
 
@@ -111,17 +112,21 @@ def sb3_worker(horizon: int, episodes: int, seed: int, threads: int) -> dict[str
     }
 
 
-def physics_per_episode(horizon: int, seed: int) -> float:
+def physics_per_episode(env_id: str, horizon: int, seed: int) -> float | None:
+    """The bare ``mj_step`` floor per episode; None for an env without a MuJoCo model."""
     from floors import physics_floor
 
     from chac.envs import make_env
 
-    return physics_floor(make_env(ENV_ID), [horizon] * 3, seed=seed) / 3
+    env = make_env(env_id)
+    if not hasattr(env.unwrapped, "model"):
+        return None
+    return physics_floor(env, [horizon] * 3, seed=seed) / 3
 
 
-def measure(kind: str, horizon: int, episodes: int, seed: int) -> dict[str, float]:
+def measure(kind: str, env_id: str, horizon: int, episodes: int, seed: int) -> dict[str, float]:
     """One measurement in a fresh interpreter (its own torch threads and allocator)."""
-    command = [sys.executable, __file__, "--worker", kind, "--horizons", str(horizon)]
+    command = [sys.executable, __file__, "--worker", kind, "--env", env_id, "--horizons", str(horizon)]
     command += ["--episodes", str(episodes), "--seed", str(seed)]
     out = subprocess.run(command, capture_output=True, text=True, check=False)
     if out.returncode != 0:
@@ -134,6 +139,7 @@ def main() -> None:
     parser.add_argument("--horizons", default="50,100,729", help="episode lengths H (default 50,100,729)")
     parser.add_argument("--episodes", type=int, default=10, help="timed episodes per measurement")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--env", default=ENV_ID, help=f"a goal env both can learn (default {ENV_ID})")
     parser.add_argument(
         "--worker", choices=["chac", "chac-2", "sb3-1", "sb3-default", "physics"], help=argparse.SUPPRESS
     )
@@ -142,11 +148,13 @@ def main() -> None:
     if args.worker:
         h = horizons[0]
         if args.worker in ("chac", "chac-2"):
-            result = chac_worker(h, args.episodes, args.seed, 2 if args.worker == "chac-2" else 1)
+            threads = 2 if args.worker == "chac-2" else 1
+            result = chac_worker(args.env, h, args.episodes, args.seed, threads)
         elif args.worker == "physics":
-            result = {"per_episode_s": physics_per_episode(h, args.seed)}
+            result = {"per_episode_s": physics_per_episode(args.env, h, args.seed)}
         else:
-            result = sb3_worker(h, args.episodes, args.seed, 1 if args.worker == "sb3-1" else 0)
+            threads = 1 if args.worker == "sb3-1" else 0
+            result = sb3_worker(args.env, h, args.episodes, args.seed, threads)
         print(json.dumps(result), flush=True)
         return
 
@@ -155,11 +163,11 @@ def main() -> None:
 
     rows = []
     for h in horizons:
-        chac = measure("chac", h, args.episodes, args.seed)
-        chac_2 = measure("chac-2", h, args.episodes, args.seed)
-        sb3 = {kind: measure(kind, h, args.episodes, args.seed) for kind in ("sb3-1", "sb3-default")}
+        run = [args.env, h, args.episodes, args.seed]
+        chac, chac_2 = measure("chac", *run), measure("chac-2", *run)
+        sb3 = {kind: measure(kind, *run) for kind in ("sb3-1", "sb3-default")}
         best = min(sb3.values(), key=lambda r: r["per_episode_s"])
-        physics = measure("physics", h, args.episodes, args.seed)["per_episode_s"]
+        physics = measure("physics", *run)["per_episode_s"]
         rows.append(
             {
                 "horizon": h,
@@ -168,17 +176,17 @@ def main() -> None:
                 "chac_2_threads_per_episode_s": round(chac_2["per_episode_s"], 4),
                 "sb3_per_episode_s": {k: round(v["per_episode_s"], 4) for k, v in sb3.items()},
                 "sb3_best_threads": best["torch_threads"],
-                "physics_floor_per_episode_s": round(physics, 4),
+                "physics_floor_per_episode_s": None if physics is None else round(physics, 4),
                 "ratio": round(chac["per_episode_s"] / best["per_episode_s"], 3),
-                "ratio_without_physics": round(
-                    (chac["per_episode_s"] - physics) / (best["per_episode_s"] - physics), 3
-                ),
+                "ratio_without_physics": None
+                if physics is None
+                else round((chac["per_episode_s"] - physics) / (best["per_episode_s"] - physics), 3),
                 "ratio_chac_2_threads": round(chac_2["per_episode_s"] / best["per_episode_s"], 3),
             }
         )
     summary = {
         "benchmark": "peer_sb3",
-        "env": ENV_ID,
+        "env": args.env,
         "episodes": args.episodes,
         "ratio": {str(r["horizon"]): r["ratio"] for r in rows},
         "target": 0.5,

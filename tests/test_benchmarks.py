@@ -75,6 +75,15 @@ def test_peer_benchmark_chac_side():
     assert result["steps_per_episode"] == 20 and result["per_episode_s"] > 0
 
 
+def test_peer_benchmark_physics_floor_needs_a_mujoco_env():
+    command = [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", "physics", "--horizons", "20"]
+    for env, has_floor in (("chac/AntFourRooms-v0", True), ("chac/PointFourRooms-v0", False)):
+        out = subprocess.run(command + ["--env", env], capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        floor = json.loads(out.stdout.strip().splitlines()[-1])["per_episode_s"]
+        assert (floor is not None and floor > 0) if has_floor else floor is None
+
+
 def test_peer_benchmark_sb3_side():
     pytest.importorskip("stable_baselines3", reason="the bench extra is not installed")
     result = peer_worker("sb3-1")
