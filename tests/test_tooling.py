@@ -170,10 +170,12 @@ def test_progress_bar_falls_back_when_not_a_terminal():
 
 # --- plot and report ---------------------------------------------------------------------------
 def fake_run(root: Path, name: str, eta: float, seed: int, success: list[float]) -> Path:
+    """A run directory whose training stops early once one epoch's test success reaches 0.99."""
     run = root / name
     run.mkdir(parents=True)
     (run / "config.toml").write_text(
         f'chac_version = "0"\n[train]\nenv = "E"\neta = {eta}\nseed = {seed}\nepochs = 9\n'
+        "early_stop_epochs = 1\n"
     )
     with open(run / "progress.csv", "w") as f:
         f.write("epoch,episodes,env_steps,wall_time,train/success,test/success\n")
@@ -185,10 +187,12 @@ def fake_run(root: Path, name: str, eta: float, seed: int, success: list[float])
 def test_plot_draws_the_mean_and_std_over_seeds_per_configuration(tmp_path):
     fake_run(tmp_path, "a0", 1.0, 0, [0.0, 0.2, 0.4])
     fake_run(tmp_path, "a1", 1.0, 1, [0.2, 0.4, 0.8])
-    fake_run(tmp_path, "b0", 0.5, 0, [0.5, 1.0])  # stopped early: keeps its last value
+    fake_run(tmp_path, "b0", 0.5, 0, [0.5, 1.0])  # stopped early: its last value is carried on
     fake_run(tmp_path, "b1", 0.5, 1, [0.3, 0.5, 0.7])
+    fake_run(tmp_path, "c0", 0.25, 0, [0.2, 0.4, 0.6])
+    fake_run(tmp_path, "c1", 0.25, 1, [0.0])  # merely shorter (interrupted): no value after epoch 1
     groups = group_runs(find_runs([tmp_path]))
-    assert list(groups) == ["eta=0.5", "eta=1"]
+    assert list(groups) == ["eta=0.25", "eta=0.5", "eta=1"]
     fig = plot_curves(groups)
     ax = fig.axes[0]
     lines = {line.get_label(): line for line in ax.lines}
@@ -196,9 +200,10 @@ def test_plot_draws_the_mean_and_std_over_seeds_per_configuration(tmp_path):
     np.testing.assert_allclose(hac.get_xdata(), [1, 2, 3])
     np.testing.assert_allclose(hac.get_ydata(), [0.1, 0.3, 0.6])
     np.testing.assert_allclose(lines["eta=0.5 (2 seeds)"].get_ydata(), [0.4, 0.75, 0.85])
-    band = ax.collections[1].get_paths()[0].vertices  # the eta=1 band: mean +- std (0.2 at the end)
+    np.testing.assert_allclose(lines["eta=0.25 (2 seeds)"].get_ydata(), [0.1, 0.4, 0.6])
+    band = ax.collections[2].get_paths()[0].vertices  # the eta=1 band: mean +- std (0.2 at the end)
     assert band[:, 1].max() == pytest.approx(0.8) and band[:, 1].min() == pytest.approx(0.0)
-    steps = plot_curves(groups, x="steps").axes[0].lines[1]
+    steps = plot_curves(groups, x="steps").axes[0].lines[2]
     assert steps.get_xdata()[-1] == 300
     out = tmp_path / "fig.png"
     assert main(["plot", str(tmp_path), "--out", str(out)]) == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 
@@ -19,18 +20,22 @@ from chac.results import Run  # noqa: E402
 def curve(runs: list[Run], metric: str, x: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """x values, mean and std over runs of ``metric``.
 
-    By epochs: a run that stopped early keeps its last value for the remaining epochs (its policy
-    had converged). By env steps: each run is interpolated onto a common grid of steps.
+    By epochs: a run that ended by the early stop keeps its last value for the remaining epochs
+    (its policy had converged); a run that is merely shorter counts only where it has epochs. By
+    env steps: each run is interpolated onto a common grid of steps, up to its last step.
     """
     if x == "epochs":
         length = max(len(r.rows) for r in runs)
-        ys = np.array([_pad(r.column(metric), length) for r in runs])
+        ys = np.array([_pad(r.column(metric), length, r.stopped_early) for r in runs])
         xs = np.arange(1, length + 1, dtype=np.float64)
     elif x == "steps":
         steps = [np.asarray(r.column("env_steps")) for r in runs]
         xs = np.linspace(0.0, max(s[-1] for s in steps), 100)
         ys = np.array(
-            [np.interp(xs, s, r.column(metric), left=np.nan) for s, r in zip(steps, runs, strict=True)]
+            [
+                np.interp(xs, s, r.column(metric), left=np.nan, right=np.nan)
+                for s, r in zip(steps, runs, strict=True)
+            ]
         )
     else:
         raise ValueError(f"x must be 'epochs' or 'steps', not {x!r}")
@@ -41,8 +46,8 @@ def curve(runs: list[Run], metric: str, x: str) -> tuple[np.ndarray, np.ndarray,
     return xs, mean, std
 
 
-def _pad(values: list[float], length: int) -> list[float]:
-    return values + [values[-1]] * (length - len(values))
+def _pad(values: list[float], length: int, carry_last: bool) -> list[float]:
+    return values + [values[-1] if carry_last else math.nan] * (length - len(values))
 
 
 def plot_curves(

@@ -27,6 +27,18 @@ class Run:
     def column(self, name: str) -> list[float]:
         return [row.get(name, math.nan) for row in self.rows]
 
+    @property
+    def stopped_early(self) -> bool:
+        """Whether the run ended by the early stop (its recent test success reached the level).
+
+        Its policy had converged, so a curve over epochs may carry its last value on; a run that is
+        merely shorter (still running, or stopped) has no value past its last epoch.
+        """
+        epochs = int(self.config.get("early_stop_epochs", 4))
+        level = float(self.config.get("early_stop_success", 0.99))
+        recent = self.column("test/success")[-epochs:] if epochs > 0 else []
+        return len(recent) == epochs > 0 and sum(recent) / epochs >= level
+
 
 def read_progress(path: Path) -> list[dict[str, float]]:
     try:
