@@ -15,12 +15,9 @@ import json
 import tempfile
 import time
 
-from floors import warm_up
+from floors import updating_trainer, warm_up
 
 import chac
-from chac.config import TrainConfig
-from chac.envs import preset_for
-from chac.trainer import Trainer
 
 ENV_ID = "chac/AntFourRooms-v0"
 
@@ -32,9 +29,7 @@ def main() -> None:
     parser.add_argument("--env", default=ENV_ID, help=f"default {ENV_ID}, with its preset")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as runs_dir:
-        values = {**preset_for(args.env), "env": args.env, "eta": args.eta}
-        values.update(pretrain_episodes=0, min_buffer=0)
-        trainer = Trainer(TrainConfig(**values, runs_dir=runs_dir, quiet=True))
+        trainer = updating_trainer(args.env, args.eta, runs_dir)
         warm_up(trainer)
         steps = trainer.env_steps
         start = time.perf_counter()

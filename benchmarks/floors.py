@@ -8,7 +8,8 @@
   model's prediction serves both the curiosity and the model's loss, as in chac, so the floor does
   no work chac skips.
 
-Also :func:`machine`, the facts printed with every benchmark line, and :func:`warm_up`.
+Also :func:`machine`, the facts printed with every benchmark line, :func:`updating_trainer` and
+:func:`warm_up`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,22 @@ def machine() -> dict[str, object]:
         "torch": torch.__version__,
         "mujoco": mujoco.__version__,
     }
+
+
+def updating_trainer(env_id: str, eta: float, runs_dir: str, trainer_cls=None, **overrides):
+    """A quiet trainer (``trainer_cls``, default ``chac.trainer.Trainer``) with ``env_id``'s preset in
+    which every level updates from the first episode (no pre-training episodes, ``min_buffer`` 0).
+    Overrides that the installed chac version has no setting for (older checkouts) are left out."""
+    import dataclasses
+
+    from chac.config import TrainConfig, resolve
+    from chac.trainer import Trainer
+
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    values = {"env": env_id, "eta": eta, "pretrain_episodes": 0, "min_buffer": 0, "quiet": True}
+    values.update({k: v for k, v in overrides.items() if k in known}, runs_dir=runs_dir)
+    config, _ = resolve({}, values)
+    return (trainer_cls or Trainer)(config)
 
 
 def warm_up(trainer, episodes: int = 2) -> int:

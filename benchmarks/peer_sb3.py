@@ -34,27 +34,13 @@ BUFFER_EPISODES = 500
 def chac_worker(env_id: str, horizon: int, episodes: int, seed: int, threads: int = 1) -> dict[str, float]:
     import tempfile
 
-    from chac.config import resolve
-    from chac.trainer import Trainer
+    from floors import updating_trainer
 
     with tempfile.TemporaryDirectory() as runs_dir:
-        config, _ = resolve(
-            {},
-            {
-                "env": env_id,
-                "levels": 1,
-                "time_scales": (horizon,),
-                "eta": 1.0,
-                "seed": seed,
-                "pretrain_episodes": 0,
-                "min_buffer": 0,  # update after every episode from the first, whatever H (as SB3 does)
-                "her_goals": 2,
-                "threads": threads,
-                "runs_dir": runs_dir,
-                "quiet": True,
-            },
+        # Updates after every episode from the first, whatever H, as SB3 does.
+        trainer = updating_trainer(
+            env_id, 1.0, runs_dir, levels=1, time_scales=(horizon,), seed=seed, her_goals=2, threads=threads
         )
-        trainer = Trainer(config)
         for _ in range(2):
             trainer.train_episode()
         steps = trainer.env_steps

@@ -30,7 +30,7 @@ import tempfile
 import time
 
 import numpy as np
-from floors import machine, physics_floor, warm_up
+from floors import machine, physics_floor, updating_trainer, warm_up
 from overhead import TimedTrainer
 
 from chac.config import resolve
@@ -41,20 +41,10 @@ GRID = [(27,), (100,), (729,), (10, 10), (27, 27), (5, 5, 5), (9, 9, 9)]
 
 
 def episode_cost(time_scales: tuple[int, ...], episodes: int, runs_dir: str) -> dict[str, object]:
-    config, _ = resolve(
-        {},
-        {
-            "env": ENV_ID,
-            "levels": len(time_scales),
-            "time_scales": time_scales,
-            "eta": 0.5,
-            "pretrain_episodes": 0,
-            "min_buffer": 0,
-            "runs_dir": runs_dir,
-            "quiet": True,
-        },
+    trainer = updating_trainer(  # a TimedTrainer times its updates
+        ENV_ID, 0.5, runs_dir, TimedTrainer, levels=len(time_scales), time_scales=time_scales
     )
-    trainer = TimedTrainer(config)  # times its updates
+    config = trainer.config
     warm_up(trainer)
     trainer.update_s = 0.0
     lengths = []

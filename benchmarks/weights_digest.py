@@ -14,17 +14,14 @@ Usage: ``python benchmarks/weights_digest.py [--episodes 3] [--eta 0.5]``
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
 import tempfile
 
 import torch
+from floors import updating_trainer
 
 import chac
-from chac.config import TrainConfig
-from chac.envs import preset_for
-from chac.trainer import Trainer
 
 ENV_ID = "chac/AntFourRooms-v0"
 
@@ -36,11 +33,7 @@ def main() -> None:
     parser.add_argument("--update-threads", type=int, default=1)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as runs_dir:
-        values = {**preset_for(ENV_ID), "env": ENV_ID, "eta": args.eta}
-        values.update(pretrain_episodes=0, min_buffer=0)
-        if "update_threads" in {f.name for f in dataclasses.fields(TrainConfig)}:  # older versions lack it
-            values["update_threads"] = args.update_threads
-        trainer = Trainer(TrainConfig(**values, runs_dir=runs_dir, quiet=True))
+        trainer = updating_trainer(ENV_ID, args.eta, runs_dir, update_threads=args.update_threads)
         for _ in range(args.episodes):
             trainer.train_episode()
         digest = hashlib.sha256()
@@ -58,7 +51,7 @@ def main() -> None:
                 "chac": chac.__file__,
                 "eta": args.eta,
                 "episodes": args.episodes,
-                "update_threads": args.update_threads if "update_threads" in values else None,
+                "update_threads": getattr(trainer.config, "update_threads", None),
                 "env_steps": trainer.env_steps,
                 "sha256": digest.hexdigest(),
                 "torch": torch.__version__,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 import subprocess
 import sys
@@ -169,14 +170,18 @@ def test_progress_bar_falls_back_when_not_a_terminal():
 
 
 # --- plot and report ---------------------------------------------------------------------------
-def fake_run(root: Path, name: str, eta: float, seed: int, success: list[float]) -> Path:
-    """A run directory whose training stops early once one epoch's test success reaches 0.99."""
+def fake_run(
+    root: Path, name: str, eta: float, seed: int, success: list[float], early_stop: bool = False
+) -> Path:
+    """A run directory; with ``early_stop`` its finished.json says training ended by the early stop."""
     run = root / name
     run.mkdir(parents=True)
     (run / "config.toml").write_text(
         f'chac_version = "0"\n[train]\nenv = "E"\neta = {eta}\nseed = {seed}\nepochs = 9\n'
-        "early_stop_epochs = 1\n"
     )
+    if early_stop:
+        record = {"epochs": len(success), "early_stop": True, "test_success": success[-1]}
+        (run / "finished.json").write_text(json.dumps(record))
     with open(run / "progress.csv", "w") as f:
         f.write("epoch,episodes,env_steps,wall_time,train/success,test/success\n")
         for i, s in enumerate(success, 1):
@@ -187,7 +192,7 @@ def fake_run(root: Path, name: str, eta: float, seed: int, success: list[float])
 def test_plot_draws_the_mean_and_std_over_seeds_per_configuration(tmp_path):
     fake_run(tmp_path, "a0", 1.0, 0, [0.0, 0.2, 0.4])
     fake_run(tmp_path, "a1", 1.0, 1, [0.2, 0.4, 0.8])
-    fake_run(tmp_path, "b0", 0.5, 0, [0.5, 1.0])  # stopped early: its last value is carried on
+    fake_run(tmp_path, "b0", 0.5, 0, [0.5, 1.0], early_stop=True)  # its last value is carried on
     fake_run(tmp_path, "b1", 0.5, 1, [0.3, 0.5, 0.7])
     fake_run(tmp_path, "c0", 0.25, 0, [0.2, 0.4, 0.6])
     fake_run(tmp_path, "c1", 0.25, 1, [0.0])  # merely shorter (interrupted): no value after epoch 1

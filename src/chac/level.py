@@ -132,6 +132,7 @@ class Level:
         for optim in self._optims():
             optim.check_views()
         sums = torch.zeros(5, device=self.device)
+        no_curiosity = [torch.zeros((), device=self.device)] * 2  # HAC's forward-model and curiosity stats
         curiosity_min, curiosity_max = float("inf"), float("-inf")
         # Gradients are written by the networks' own backward passes (chac.networks.Linears), so
         # nothing here needs autograd's graph.
@@ -188,7 +189,7 @@ class Level:
                     self.forward_model_optim.step()
                     stats += [fm_loss, r_c.mean()]
                 else:
-                    stats += [torch.zeros((), device=self.device)] * 2
+                    stats += no_curiosity
                 sums += torch.stack(stats)
         if not bool(torch.isfinite(sums).all()):
             names = ["Q", "critic loss", "actor loss", "forward-model loss", "curiosity"]

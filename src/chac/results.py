@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import tomllib
 from collections import defaultdict
@@ -11,6 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from chac.config import ConfigError
+
+FINISHED = "finished.json"
+"""Written into the run directory by the trainer when training completed (see :func:`read_finished`)."""
 
 IGNORED_KEYS = {
     "seed", "run_dir", "runs_dir", "quiet", "device", "threads", "update_threads", "exp_name", "epochs"
@@ -29,15 +33,23 @@ class Run:
 
     @property
     def stopped_early(self) -> bool:
-        """Whether the run ended by the early stop (its recent test success reached the level).
+        """Whether the run ended by the early stop (as its finished.json records).
 
         Its policy had converged, so a curve over epochs may carry its last value on; a run that is
         merely shorter (still running, or stopped) has no value past its last epoch.
         """
-        epochs = int(self.config.get("early_stop_epochs", 4))
-        level = float(self.config.get("early_stop_success", 0.99))
-        recent = self.column("test/success")[-epochs:] if epochs > 0 else []
-        return len(recent) == epochs > 0 and sum(recent) / epochs >= level
+        finished = read_finished(self.path)
+        return bool(finished and finished.get("early_stop"))
+
+
+def read_finished(run_dir: Path) -> dict[str, Any] | None:
+    """The completion record of a run ({"epochs", "early_stop", "test_success"}), None if it has none
+    (not finished) or it cannot be read."""
+    try:
+        record = json.loads((Path(run_dir) / FINISHED).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
 
 
 def read_progress(path: Path) -> list[dict[str, float]]:

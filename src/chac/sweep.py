@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import multiprocessing
 import os
 import shutil
@@ -22,7 +21,8 @@ from tqdm import tqdm
 
 from chac import checkpoint
 from chac.config import ConfigError, TrainConfig, resolve
-from chac.trainer import FINISHED, Trainer
+from chac.results import read_finished
+from chac.trainer import Trainer
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -82,14 +82,9 @@ def plan(
 def status(config: TrainConfig) -> str:
     """'finished', 'interrupted' (resumable) or 'new'."""
     run_dir = Path(config.run_dir)
-    marker = run_dir / FINISHED
-    if marker.is_file():
-        try:
-            done = json.loads(marker.read_text(encoding="utf-8"))
-            if done.get("early_stop") or int(done.get("epochs", 0)) >= config.epochs:
-                return "finished"
-        except (OSError, ValueError):
-            pass
+    done = read_finished(run_dir)
+    if done is not None and (done.get("early_stop") or int(done.get("epochs", 0)) >= config.epochs):
+        return "finished"
     if (checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST).is_file():
         return "interrupted"
     return "new"
@@ -103,7 +98,8 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
     run_dir = Path(config.run_dir)
     state = status(config)
     if state == "finished":
-        done = json.loads((run_dir / FINISHED).read_text(encoding="utf-8"))
+        done = read_finished(run_dir)
+        assert done is not None  # status() just read it
         return {"run_dir": str(run_dir), "status": "skipped", "test_success": done["test_success"]}
     if state == "new" and run_dir.exists():
         shutil.rmtree(run_dir)  # nothing of it finished an epoch: start again cleanly

@@ -41,9 +41,7 @@ from chac.envs.base import HACSpec
 from chac.errors import NonFiniteError, TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
-
-FINISHED = "finished.json"
-"""Written into the run directory when training completed."""
+from chac.results import FINISHED
 
 UPDATE_METRICS = (
     "q_mean",
