@@ -32,9 +32,44 @@ def test_own_goal_ends_the_level_early():
     env = LineEnv(start=0.0, goal=9.0)
     h = make_hierarchy(env, [10, 3], [lambda s, g: a(1.0), lambda s, g: s + 2.0])
     obs, _ = env.reset()
-    result = h.run_episode(env, obs, train=False)
+    result = h.run_episode(env, obs, train=True)
     # Each subgoal (2 ahead) is reached after 2 of level 0's 10 attempts; 3 attempts at the top.
     assert result.steps == 6 and result.goals_given == [3, 1] and result.goals_reached == [3, 0]
+
+
+def test_test_episodes_let_the_top_level_go_past_h_attempts():
+    # HAC's rule: in a test episode the top level is not limited to H_1 = 3 attempts. Level 0
+    # reaches each subgoal (1 ahead) in one step, so the top level makes one attempt per step
+    # until the end goal (8) is reached: 8 attempts, far past H_1.
+    env = LineEnv(start=0.0, goal=8.0)
+    h = make_hierarchy(env, [10, 3], [lambda s, g: a(1.0), lambda s, g: s + 1.0])
+    obs, _ = env.reset()
+    result = h.run_episode(env, obs, train=False)
+    assert result.success and result.steps == 8 and result.goals_given == [8, 1]
+    # The same episode in training stops after H_1 = 3 attempts at the top.
+    obs, _ = env.reset()
+    result = h.run_episode(env, obs, train=True)
+    assert not result.success and result.steps == 3 and result.goals_given == [3, 1]
+
+
+def test_test_episodes_end_at_the_step_budget():
+    # The end goal (9.5) is out of reach at one step per attempt within prod(H) = 2 x 3 = 6 steps:
+    # the top level proposes subgoals until the budget is used, 6 attempts, twice H_1.
+    env = LineEnv(start=0.0, goal=9.5)
+    h = make_hierarchy(env, [2, 3], [lambda s, g: a(1.0), lambda s, g: s + 1.0])
+    obs, _ = env.reset()
+    result = h.run_episode(env, obs, train=False)
+    assert not result.success and result.steps == 6 and result.goals_given == [6, 1]
+
+
+def test_levels_below_the_top_keep_h_attempts_in_test_episodes():
+    # Level 0 walks away from every subgoal: each of its calls ends after H_0 = 2 steps, and the
+    # top keeps trying until the 2 x 3 = 6-step budget is used: 3 calls of level 0.
+    env = LineEnv(start=0.0, goal=9.5)
+    h = make_hierarchy(env, [2, 3], [lambda s, g: a(-1.0), lambda s, g: a(5.0)])
+    obs, _ = env.reset()
+    result = h.run_episode(env, obs, train=False)
+    assert result.steps == 6 and result.goals_given == [3, 1] and result.goals_reached == [0, 0]
 
 
 @pytest.mark.parametrize("time_scales", [[4], [3, 4], [2, 3, 2], [2, 2, 2, 2]])

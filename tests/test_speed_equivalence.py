@@ -123,7 +123,8 @@ def test_level_update_is_bitwise_the_plain_loop(eta, action_l2, batch_size):
     fast, plain = _filled_level(eta, action_l2=action_l2), _filled_level(eta, action_l2=action_l2)
     stats = fast.update(12, batch_size)
     _plain_update(plain, 12, batch_size)
-    assert all(np.isfinite(v) for v in stats.values())
+    samples = stats.pop("curiosity_samples", torch.zeros(1))
+    assert all(np.isfinite(v) for v in stats.values()) and bool(torch.isfinite(samples).all())
     for a, b in zip(_weights(fast), _weights(plain), strict=True):
         assert torch.equal(a, b)
     history = [(n.err_min, n.err_max) for n in (fast.normaliser, plain.normaliser)]

@@ -75,6 +75,13 @@ class TrainConfig:
     """Probability that a proposed subgoal is tested (the levels below act greedily)."""
     action_l2: float = 0.0
     """Actor penalty on its squared range-normalised output (0: the paper's loss; baselines' HER: 1)."""
+    curiosity_norm: str = "history"
+    """How prediction errors become r_c: history (the paper's: all-time min/max, clipped),
+    window (chac's, NOT the paper's: min/max of the last curiosity-window batches, clipped) or
+    frozen (the original code's, NOT the paper's text: min/max of the first N errors, N = replay
+    capacity, then frozen; unclipped)."""
+    curiosity_window: int = 1000
+    """Update batches the window normaliser takes its min/max over (about 25 episodes of 40 updates)."""
     her_goals: int = 2
     """Hindsight goals per sequence of attempts (random ones plus always the last)."""
     buffer_episodes: int = 500
@@ -141,6 +148,7 @@ class TrainConfig:
             "buffer_cap",
             "early_stop_epochs",
             "threads",
+            "curiosity_window",
         ):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
@@ -153,6 +161,12 @@ class TrainConfig:
                 raise ConfigError(f"--{_flag(name)} must be positive integers, got {values}")
         if any(h < 2 for h in self.time_scales):
             raise ConfigError(f"--time-scales must each be at least 2, got {self.time_scales}")
+        from chac.curiosity import NORMALISERS  # late import: torch is slow to import
+
+        if self.curiosity_norm not in NORMALISERS:
+            raise ConfigError(
+                f"--curiosity-norm must be one of {', '.join(NORMALISERS)}, got {self.curiosity_norm!r}"
+            )
         for name in ("random_action_prob", "subgoal_test_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"--{_flag(name)} must lie in [0, 1], got {getattr(self, name)}")

@@ -1,21 +1,85 @@
 """CHAC's curiosity: normalise the forward model's surprise and mix it with the extrinsic reward.
 
 The forward model itself is :class:`chac.networks.ForwardModel`; this module holds what turns its
-prediction error into a reward.
+prediction error into a reward. Every normaliser maps raw errors to r_c by a min/max range,
+
+    r_c = (err - err_min) / (err_max - err_min) - 1,
+
+so the most surprising error of the range gets ~0 and the least ~ -1 (the extrinsic range). They
+differ only in which errors the range is taken over (``--curiosity-norm``):
+
+- ``history`` (the paper's text, the default): every error seen so far; clipped to [-1, 0].
+- ``frozen`` (the original code, not the paper's text): the first N errors seen, N = the level's
+  replay capacity, then never again; not clipped, so errors beyond the frozen range get r_c > 0.
+- ``window`` (chac's, not the paper's): the errors of the last W update batches, this one included;
+  clipped to [-1, 0]. It follows the forward model as it learns, where ``history`` keeps the
+  untrained model's first, largest errors as its maximum for ever.
+
+Each normaliser is called once per update batch, before the forward model learns from that batch:
+it folds the batch into its range, then normalises the batch (:meth:`Normaliser.__call__`).
 """
 
 from __future__ import annotations
 
+import collections
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
 import torch
 
 
-class CuriosityNormaliser:
-    """Maps raw prediction errors to r_c in [-1, 0] by the min/max of every error seen so far.
+class Normaliser(ABC):
+    """Turns a batch of raw prediction errors into curiosity rewards r_c."""
 
-    r_c = (err - err_min) / (err_max - err_min) - 1: the most surprising transition seen gets ~0,
-    the least surprising ~ -1, the same range as the extrinsic reward. The history never freezes
-    (the original code stopped updating it once the buffer's capacity of errors had been seen).
+    name: ClassVar[str]
+    """The value of ``--curiosity-norm`` that selects this normaliser."""
+    clip: ClassVar[bool] = True
+    """Whether r_c is clipped to [-1, 0]."""
+
+    @abstractmethod
+    def range(self) -> tuple[float, float]:
+        """The (err_min, err_max) errors are normalised by now."""
+
+    @abstractmethod
+    def update(self, errors: torch.Tensor) -> None:
+        """Fold a batch of raw errors into the range."""
+
+    @abstractmethod
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly (plain Python numbers and lists)."""
+
+    @abstractmethod
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` returned."""
+
+    def normalise(self, errors: torch.Tensor) -> torch.Tensor:
+        """r_c of each error; all -1 while the range has no spread."""
+        err_min, err_max = self.range()
+        spread = err_max - err_min
+        if not spread > 0.0:
+            return torch.full_like(errors, -1.0)
+        r_c = (errors - err_min) / spread - 1.0
+        return r_c.clamp(-1.0, 0.0) if self.clip else r_c
+
+    def __call__(self, errors: torch.Tensor) -> torch.Tensor:
+        """Update the range with this batch, then normalise it (the order CHAC uses)."""
+        self.update(errors)
+        return self.normalise(errors)
+
+
+def _batch_range(errors: torch.Tensor) -> tuple[float, float]:
+    low, high = torch.aminmax(errors)
+    return float(low), float(high)
+
+
+class HistoryNormaliser(Normaliser):
+    """The paper's: the min/max of every error seen so far, never frozen; r_c clipped to [-1, 0].
+
+    In practice the untrained model's first errors set a maximum that later errors never approach,
+    so r_c ends up near -1 for almost every transition (docs/results/curiosity.md).
     """
+
+    name = "history"
 
     def __init__(self) -> None:
         self.err_min = float("inf")
@@ -23,22 +87,113 @@ class CuriosityNormaliser:
         self.err_max = float("-inf")
         """Largest raw error seen so far."""
 
+    def range(self) -> tuple[float, float]:
+        return self.err_min, self.err_max
+
     def update(self, errors: torch.Tensor) -> None:
-        """Fold a batch of raw errors into the history."""
-        self.err_min = min(self.err_min, float(errors.min()))
-        self.err_max = max(self.err_max, float(errors.max()))
+        low, high = _batch_range(errors)
+        self.err_min = min(self.err_min, low)
+        self.err_max = max(self.err_max, high)
 
-    def normalise(self, errors: torch.Tensor) -> torch.Tensor:
-        """r_c of each error, clipped to [-1, 0]; all -1 while the history has no spread."""
-        spread = self.err_max - self.err_min
-        if not spread > 0.0:
-            return torch.full_like(errors, -1.0)
-        return ((errors - self.err_min) / spread - 1.0).clamp(-1.0, 0.0)
+    def state_dict(self) -> dict[str, Any]:
+        return {"err_min": self.err_min, "err_max": self.err_max}
 
-    def __call__(self, errors: torch.Tensor) -> torch.Tensor:
-        """Update the history with this batch, then normalise it (the order CHAC uses)."""
-        self.update(errors)
-        return self.normalise(errors)
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.err_min, self.err_max = float(state["err_min"]), float(state["err_max"])
+
+
+CuriosityNormaliser = HistoryNormaliser
+"""The name of the history normaliser before there were others."""
+
+
+class FrozenNormaliser(HistoryNormaliser):
+    """The original code's (not the paper's text): the min/max of the first ``capacity`` errors.
+
+    After that many errors the range never changes again, and r_c is not clipped: an error above
+    the frozen maximum earns r_c > 0, one below the minimum r_c < -1.
+    """
+
+    name = "frozen"
+    clip = False
+
+    def __init__(self, capacity: int) -> None:
+        super().__init__()
+        if capacity <= 0:
+            raise ValueError(f"the frozen normaliser needs a positive capacity, got {capacity}")
+        self.capacity = capacity
+        """How many errors the range is taken over (the level's replay capacity)."""
+        self.seen = 0
+        """Errors folded in so far (at most ``capacity``)."""
+
+    def update(self, errors: torch.Tensor) -> None:
+        room = self.capacity - self.seen
+        if room <= 0:
+            return
+        errors = errors.reshape(-1)[:room]
+        super().update(errors)
+        self.seen += int(errors.numel())
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "seen": self.seen}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.seen = int(state["seen"])
+
+
+class WindowNormaliser(Normaliser):
+    """chac's (not the paper's): the min/max over the last ``window`` batches, this one included.
+
+    Clipped to [-1, 0] (with the current batch inside the window, clipping never bites in
+    training). The range follows the forward model as it learns.
+    """
+
+    name = "window"
+
+    def __init__(self, window: int) -> None:
+        if window <= 0:
+            raise ValueError(f"the window normaliser needs a positive window, got {window}")
+        self.window = window
+        """Update batches the range is taken over."""
+        self.ranges: collections.deque[tuple[float, float]] = collections.deque(maxlen=window)
+        """(min, max) of each of the last ``window`` batches, oldest first."""
+
+    def range(self) -> tuple[float, float]:
+        if not self.ranges:
+            return float("inf"), float("-inf")
+        return min(r[0] for r in self.ranges), max(r[1] for r in self.ranges)
+
+    def update(self, errors: torch.Tensor) -> None:
+        self.ranges.append(_batch_range(errors))
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"ranges": [list(r) for r in self.ranges]}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.ranges.clear()
+        self.ranges.extend((float(lo), float(hi)) for lo, hi in state["ranges"])
+
+
+NORMALISERS: dict[str, str] = {
+    "history": "the paper's: min/max of every error so far, clipped",
+    "frozen": (
+        "the original code's, not the paper's: min/max of the first N errors (N = replay capacity), "
+        "then frozen, unclipped"
+    ),
+    "window": "chac's, not the paper's: min/max of the last --curiosity-window batches, clipped",
+}
+"""The choices of ``--curiosity-norm``, each with its one-line description."""
+
+
+def make_normaliser(name: str, capacity: int, window: int) -> Normaliser:
+    """The normaliser ``--curiosity-norm name`` selects, for a level of replay ``capacity``."""
+    if name == "history":
+        return HistoryNormaliser()
+    if name == "frozen":
+        return FrozenNormaliser(capacity)
+    if name == "window":
+        return WindowNormaliser(window)
+    raise ValueError(f"unknown curiosity normaliser {name!r} (choose from {', '.join(NORMALISERS)})")
 
 
 def mix_rewards(extrinsic: torch.Tensor, curiosity: torch.Tensor, eta: float) -> torch.Tensor:

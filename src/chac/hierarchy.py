@@ -2,7 +2,9 @@
 
 Level k-1 (the top) is given the environment's desired goal; every level i > 0 acts by proposing a
 subgoal, then hands control to level i-1 until that level reached the subgoal, used up its H_{i-1}
-attempts, or some higher level's goal was reached. Level 0 acts in the environment.
+attempts, or some higher level's goal was reached. Level 0 acts in the environment. In test
+episodes the top level is not limited to H attempts: it goes on until the end goal is reached or
+the episode's budget of prod(H_i) steps is used (HAC's rule, docs/method.md).
 
 While training, after every attempt a level stores a hindsight action transition, and, if it had
 its subgoal tested and the level below missed it, a penalty transition; when its sequence of
@@ -192,10 +194,14 @@ class Hierarchy:
                     level.store(subgoal_test_penalty(state, action, next_state, goal, horizon))
 
             state = next_state
-            # Return as soon as this level's goal or any higher level's goal is reached.
+            # HAC's rule for returning: as soon as this level's goal or any higher level's goal
+            # is reached, or the episode's step budget is used up; after H_i attempts in
+            # training, and in test episodes too except at the top level, which keeps proposing
+            # subgoals until the end goal is reached or the budget is used.
+            attempts_limited = self.training or i < self.k - 1
             if (
                 reached[i:].any()
-                or n_attempts >= horizon
+                or (attempts_limited and n_attempts >= horizon)
                 or self.steps >= self.max_steps
                 or self.episode_over
             ):

@@ -11,12 +11,15 @@ import numpy as np
 import torch
 
 from chac import losses
-from chac.curiosity import CuriosityNormaliser, mix_rewards
+from chac.curiosity import make_normaliser, mix_rewards
 from chac.errors import NonFiniteError
 from chac.networks import Actor, Critic, ForwardModel, surprise
 from chac.optim import FlatAdam
 from chac.replay_buffer import ReplayBuffer
 from chac.transitions import Transition
+
+CURIOSITY_SAMPLES_PER_BATCH = 32
+"""r_c values of each update batch kept for the epoch's curiosity spread (std, p10, p90)."""
 
 
 @dataclass
@@ -39,6 +42,10 @@ class LevelSettings:
     """Std of the Gaussian exploration noise as a fraction of each dimension's half-range."""
     action_l2: float = 0.0
     """Weight of the actor's penalty on its squared, range-normalised output (0: plain DDPG)."""
+    curiosity_norm: str = "history"
+    """How raw prediction errors are normalised to r_c (a name of chac.curiosity.NORMALISERS)."""
+    curiosity_window: int = 1000
+    """Update batches the ``window`` normaliser takes its range over."""
 
 
 class Level:
@@ -80,7 +87,9 @@ class Level:
             self.forward_model = ForwardModel(state_dim, action_dim, settings.forward_model_hidden)
             self.forward_model.to(device)
             self.forward_model_optim = FlatAdam(self.forward_model, lr=settings.forward_model_lr)
-        self.normaliser = CuriosityNormaliser()
+        self.normaliser = make_normaliser(
+            settings.curiosity_norm, settings.buffer_capacity, settings.curiosity_window
+        )
         self.buffer = ReplayBuffer(settings.buffer_capacity, state_dim, action_dim, goal_dim)
 
     # --- acting ------------------------------------------------------------------------------
@@ -116,7 +125,7 @@ class Level:
             return np.empty((0, batch_size), dtype=np.int64)
         return np.stack([self.buffer.sample_indices(batch_size, self.rng) for _ in range(n_updates)])
 
-    def update(self, n_updates: int, batch_size: int, batches: np.ndarray | None = None) -> dict[str, float]:
+    def update(self, n_updates: int, batch_size: int, batches: np.ndarray | None = None) -> dict[str, Any]:
         """``n_updates`` gradient steps (critic, actor, forward model) on uniform batches.
 
         Curiosity is computed for each sampled batch from the forward model as it is before that
@@ -134,6 +143,7 @@ class Level:
         sums = torch.zeros(5, device=self.device)
         no_curiosity = [torch.zeros((), device=self.device)] * 2  # HAC's forward-model and curiosity stats
         curiosity_min, curiosity_max = float("inf"), float("-inf")
+        curiosity_samples: list[torch.Tensor] = []
         # Gradients are written by the networks' own backward passes (chac.networks.Linears), so
         # nothing here needs autograd's graph.
         with torch.no_grad():
@@ -152,6 +162,9 @@ class Level:
                     reward = mix_rewards(reward, r_c, s.eta)
                     curiosity_min = min(curiosity_min, float(r_c.min()))
                     curiosity_max = max(curiosity_max, float(r_c.max()))
+                    # The batch is drawn uniformly, so its first entries are a uniform subsample:
+                    # enough for the epoch's spread of r_c (std, percentiles) at little cost.
+                    curiosity_samples.append(r_c[:CURIOSITY_SAMPLES_PER_BATCH])
 
                 # Critic: towards r + gamma * Q(s', pi(s')), with the networks as they are now.
                 next_q = self.critic(next_state, goal, self.actor(next_state, goal))
@@ -196,7 +209,7 @@ class Level:
             bad = [n for n, v in zip(names, sums.tolist(), strict=True) if not math.isfinite(v)]
             raise NonFiniteError(f"level {self.index}: non-finite {', '.join(bad)} in its updates")
         mean = (sums / max(n_updates, 1)).tolist()
-        out = {"q_mean": mean[0], "critic_loss": mean[1], "actor_loss": mean[2]}
+        out: dict[str, Any] = {"q_mean": mean[0], "critic_loss": mean[1], "actor_loss": mean[2]}
         if self.curious:
             out.update(
                 forward_model_loss=mean[3],
@@ -204,6 +217,7 @@ class Level:
                 curiosity_min=curiosity_min,
                 curiosity_max=curiosity_max,
             )
+            out["curiosity_samples"] = torch.cat(curiosity_samples).cpu()
         return out
 
     def _optims(self) -> list[FlatAdam]:
@@ -227,7 +241,7 @@ class Level:
             actor_optim=self.actor_optim.state_dict(),
             critic_optim=self.critic_optim.state_dict(),
             buffer=self.buffer.state_dict(),
-            curiosity_history=[self.normaliser.err_min, self.normaliser.err_max],
+            normaliser=self.normaliser.state_dict(),
         )
         if self.forward_model is not None:
             state["forward_model_optim"] = self.forward_model_optim.state_dict()
@@ -253,4 +267,10 @@ class Level:
         if self.forward_model is not None:
             self.forward_model_optim.load_state_dict(state["forward_model_optim"])
         self.buffer.load_state_dict(state["buffer"], adopt=adopt_replay)
-        self.normaliser.err_min, self.normaliser.err_max = (float(v) for v in state["curiosity_history"])
+        if "normaliser" in state:
+            self.normaliser.load_state_dict(state["normaliser"])
+        else:  # checkpoints from before there were several normalisers: the history's min/max
+            if self.normaliser.name != "history":
+                raise ValueError("the checkpoint holds only a history normaliser's state")
+            err_min, err_max = state["curiosity_history"]
+            self.normaliser.load_state_dict({"err_min": err_min, "err_max": err_max})

@@ -52,6 +52,8 @@ UPDATE_METRICS = (
     "curiosity_min",
     "curiosity_max",
 )
+CURIOSITY_SPREAD = ("curiosity_std", "curiosity_p10", "curiosity_p90")
+"""Per level: the spread of r_c over the epoch's sampled transitions (a uniform subsample of them)."""
 
 
 def resolve_device(name: str) -> torch.device:
@@ -151,6 +153,8 @@ def build_hierarchy(
             random_action_prob=config.random_action_prob,
             noise=config.action_noise if i == 0 else config.subgoal_noise,
             action_l2=config.action_l2,
+            curiosity_norm=config.curiosity_norm,
+            curiosity_window=config.curiosity_window,
         )
         goal_dim = spec.goal_dim if i == k - 1 else spec.subgoal_dim
         levels.append(Level(i, spec.state_dim, goal_dim, offset, half_range, settings, device, rng))
@@ -168,7 +172,7 @@ def metric_columns(levels: int) -> list[str]:
     for i in range(levels):
         if i < levels - 1:
             cols.append(f"level{i}/subgoal_success")
-        cols += [f"level{i}/{m}" for m in UPDATE_METRICS]
+        cols += [f"level{i}/{m}" for m in UPDATE_METRICS + CURIOSITY_SPREAD]
     return cols
 
 
@@ -183,6 +187,22 @@ class _EpochStats:
 
 def _mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else float("nan")
+
+
+def _curiosity_spread(level: int, level_updates: list[dict[str, Any]]) -> dict[str, float]:
+    """Sample std and 10th/90th percentiles of r_c over an epoch's update rounds at one level.
+
+    A signal that is dead (r_c the same for nearly every transition) shows as a std near 0 and
+    p10 close to p90.
+    """
+    samples = [u["curiosity_samples"] for u in level_updates if "curiosity_samples" in u]
+    names = [f"level{level}/{m}" for m in CURIOSITY_SPREAD]
+    if not samples:
+        return dict.fromkeys(names, float("nan"))
+    r_c = torch.cat(samples).double()
+    std = float(r_c.std()) if r_c.numel() > 1 else float("nan")
+    p10, p90 = (float(q) for q in torch.quantile(r_c, torch.tensor([0.1, 0.9], dtype=torch.float64)))
+    return dict(zip(names, (std, p10, p90), strict=True))
 
 
 def test_seed(seed: int, epoch: int) -> int:
@@ -449,6 +469,7 @@ class Trainer:
                     row[f"level{i}/{m}"] = max(values) if values else float("nan")
                 else:
                     row[f"level{i}/{m}"] = _mean(values)
+            row.update(_curiosity_spread(i, level_updates))
         # Plain Python numbers: checkpoints are read with weights_only, which refuses numpy scalars.
         return {k: (int(v) if k in ("epoch", "episodes", "env_steps") else float(v)) for k, v in row.items()}
 
@@ -611,6 +632,8 @@ def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) 
         "hidden",
         "forward_model_hidden",
         "eta",
+        "curiosity_norm",
+        "curiosity_window",
         "buffer_episodes",
         "buffer_cap",
     ):
@@ -695,7 +718,9 @@ def format_row(row: dict[str, float], levels: int) -> str:
             level.append(f"sg {fmt(row[f'level{i}/subgoal_success'], '.2f')}")
         level.append(f"Q {fmt(row[f'level{i}/q_mean'], '.2f')}")
         if not math.isnan(row[f"level{i}/curiosity_mean"]):
-            level.append(f"cur {fmt(row[f'level{i}/curiosity_mean'], '.2f')}")
+            # The mean and, so that a dead signal shows, the 10th to 90th percentile of r_c.
+            p10, p90 = (fmt(row[f"level{i}/curiosity_p{q}"], ".2f") for q in (10, 90))
+            level.append(f"cur {fmt(row[f'level{i}/curiosity_mean'], '.2f')} [{p10},{p90}]")
         parts.append(" ".join(level))
     parts.append(f"{row['wall_time']:.0f}s")
     return " | ".join(parts)
