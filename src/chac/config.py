@@ -77,8 +77,9 @@ class TrainConfig:
     """Actor penalty on its squared range-normalised output (0: the paper's loss; baselines' HER: 1)."""
     curiosity_norm: str = "history"
     """How prediction errors become r_c: history (the paper's: all-time min/max, clipped),
-    window (chac's, NOT the paper's: min/max of the last curiosity-window batches, clipped) or
-    frozen (the original code's, NOT the paper's text: min/max of the first N errors, N = replay
+    window (chac's, NOT the paper's: min/max of the last curiosity-window batches, clipped),
+    rank (chac's, NOT the paper's: the error's rank in its batch, scaled to [-1, 0]) or frozen
+    (the original code's, NOT the paper's text: min/max of the first N errors, N = replay
     capacity, then frozen; unclipped)."""
     curiosity_window: int = 1000
     """Update batches the window normaliser takes its min/max over (about 25 episodes of 40 updates)."""
@@ -103,7 +104,8 @@ class TrainConfig:
     run_dir: str = ""
     """This run's directory; empty: runs_dir/{env}__{exp_name}__{seed}__{time}."""
     exp_name: str = ""
-    """Experiment name in the run directory's name; empty: chac-eta{eta}, or hac when eta = 1."""
+    """Experiment name in the run directory's name; empty: chac-eta{eta}[-{curiosity_norm} unless
+    history], or hac when eta = 1."""
     quiet: bool = False
     """Print no per-epoch lines."""
 
@@ -121,7 +123,10 @@ class TrainConfig:
     def experiment(self) -> str:
         if self.exp_name:
             return self.exp_name
-        return "hac" if self.eta == 1.0 else f"chac-eta{self.eta:g}"
+        if self.eta == 1.0:
+            return "hac"
+        norm = "" if self.curiosity_norm == "history" else f"-{self.curiosity_norm}"
+        return f"chac-eta{self.eta:g}{norm}"
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` with one line naming the first bad value."""

@@ -15,6 +15,14 @@ differ only in which errors the range is taken over (``--curiosity-norm``):
   clipped to [-1, 0]. It follows the forward model as it learns, where ``history`` keeps the
   untrained model's first, largest errors as its maximum for ever.
 
+One normaliser is not a min/max map:
+
+- ``rank`` (chac's, not the paper's): r_c = the error's rank within its batch, scaled to [-1, 0].
+  Prediction errors are heavy-tailed (a batch's maximum lies far above its bulk), so any min/max
+  range leaves nearly every transition at r_c ~ -1; ranks spread r_c uniformly over [-1, 0]
+  whatever the tail. Batches are uniform samples of the replay, so the rank says how surprising a
+  transition is against the rest of the replay under the current model.
+
 Each normaliser is called once per update batch, before the forward model learns from that batch:
 it folds the batch into its range, then normalises the batch (:meth:`Normaliser.__call__`).
 """
@@ -174,6 +182,37 @@ class WindowNormaliser(Normaliser):
         self.ranges.extend((float(lo), float(hi)) for lo, hi in state["ranges"])
 
 
+class RankNormaliser(Normaliser):
+    """chac's (not the paper's): r_c = rank of the error within its batch / (batch - 1) - 1.
+
+    The least surprising transition of a batch gets -1, the most surprising 0, the others evenly
+    between; equal errors keep their order in the batch. It keeps no state.
+    """
+
+    name = "rank"
+
+    def range(self) -> tuple[float, float]:
+        return -1.0, 0.0  # r_c's range, for the interface: ranks have no error range
+
+    def update(self, errors: torch.Tensor) -> None:
+        pass
+
+    def normalise(self, errors: torch.Tensor) -> torch.Tensor:
+        n = errors.numel()
+        if n < 2:
+            return torch.full_like(errors, -1.0)
+        ranks = torch.empty_like(errors)
+        order = torch.argsort(errors, stable=True)
+        ranks[order] = torch.arange(n, dtype=errors.dtype, device=errors.device)
+        return ranks / (n - 1) - 1.0
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        pass
+
+
 NORMALISERS: dict[str, str] = {
     "history": "the paper's: min/max of every error so far, clipped",
     "frozen": (
@@ -181,6 +220,7 @@ NORMALISERS: dict[str, str] = {
         "then frozen, unclipped"
     ),
     "window": "chac's, not the paper's: min/max of the last --curiosity-window batches, clipped",
+    "rank": "chac's, not the paper's: the error's rank within its batch, scaled to [-1, 0]",
 }
 """The choices of ``--curiosity-norm``, each with its one-line description."""
 
@@ -193,6 +233,8 @@ def make_normaliser(name: str, capacity: int, window: int) -> Normaliser:
         return FrozenNormaliser(capacity)
     if name == "window":
         return WindowNormaliser(window)
+    if name == "rank":
+        return RankNormaliser()
     raise ValueError(f"unknown curiosity normaliser {name!r} (choose from {', '.join(NORMALISERS)})")
 
 
