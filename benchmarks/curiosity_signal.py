@@ -21,7 +21,7 @@ The run itself uses the history normaliser, so the forward model sees one run's 
 normalisers would have changed the policy and so the data. The numbers compare the normalisers'
 maps on the same errors, which is what choosing a window needs.
 
-    python benchmarks/curiosity_signal.py --env chac/PointFourRooms-v0 --episodes 600 --out docs/results/curiosity_signal_point.json
+    python benchmarks/curiosity_signal.py --episodes 600 --out docs/results/curiosity_signal.jsonl
 """
 
 from __future__ import annotations

@@ -81,8 +81,8 @@ class TrainConfig:
     rank (chac's, NOT the paper's: the error's rank in its batch, scaled to [-1, 0]) or frozen
     (the original code's, NOT the paper's text: min/max of the first N errors, N = replay
     capacity, then frozen; unclipped)."""
-    curiosity_window: int = 1000
-    """Update batches the window normaliser takes its min/max over (about 25 episodes of 40 updates)."""
+    curiosity_window: int = 100
+    """Update batches the window normaliser takes its min/max over (2.5 episodes of 40 updates)."""
     her_goals: int = 2
     """Hindsight goals per sequence of attempts (random ones plus always the last)."""
     buffer_episodes: int = 500

@@ -44,7 +44,7 @@ class LevelSettings:
     """Weight of the actor's penalty on its squared, range-normalised output (0: plain DDPG)."""
     curiosity_norm: str = "history"
     """How raw prediction errors are normalised to r_c (a name of chac.curiosity.NORMALISERS)."""
-    curiosity_window: int = 1000
+    curiosity_window: int = 100
     """Update batches the ``window`` normaliser takes its range over."""
 
 
