@@ -174,9 +174,13 @@ def test_progress_csv_has_the_spread_of_r_c_per_level(tmp_path):
     assert all(_rows(hac / "progress.csv")[-1][f"level0/curiosity_{m}"] == "" for m in ("std", "p10", "p90"))
 
 
-def test_the_history_spread_shows_a_dead_signal(tmp_path):
-    run = tmp_path / "run"
-    Trainer(dataclasses.replace(TINY, eta=0.5, epochs=3, run_dir=str(run))).train()
-    last = _rows(run / "progress.csv")[-1]
-    std = float(last["level0/curiosity_std"])
-    assert math.isfinite(std) and std < 0.2  # against ~0.29 for a uniform spread
+def test_spread_columns_are_the_sample_std_and_percentiles_of_the_epochs_r_c():
+    from chac.trainer import _curiosity_spread
+
+    rounds = [{"curiosity_samples": torch.linspace(-1.0, -0.5, 6)}, {}, {"curiosity_samples": torch.zeros(5)}]
+    out = _curiosity_spread(1, rounds)
+    values = torch.cat([torch.linspace(-1.0, -0.5, 6), torch.zeros(5)]).double()
+    assert out["level1/curiosity_std"] == pytest.approx(float(values.std()))  # the sample std
+    assert out["level1/curiosity_p10"] == pytest.approx(-0.9)
+    assert out["level1/curiosity_p90"] == pytest.approx(0.0)
+    assert all(math.isnan(v) for v in _curiosity_spread(0, [{}, {}]).values())

@@ -84,7 +84,7 @@ def test_checkpoints_hold_what_resume_needs(tmp_path):
         "critic_optim",
         "forward_model_optim",
         "buffer",
-        "curiosity_history",
+        "normaliser",
     ):
         assert key in level
     assert level["buffer"]["size"] == len(trainer.hierarchy.levels[0].buffer)
