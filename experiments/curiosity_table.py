@@ -1,0 +1,132 @@
+"""The tables of docs/results/curiosity.md, recomputed from the committed runs.
+
+    python experiments/curiosity_table.py docs/results/curiosity/point [--check docs/results/curiosity.md]
+
+Per configuration (the runs grouped by what differs between them: eta and the normaliser): runs,
+training episodes and env steps per run, the final test success (the last epoch's) and the mean
+test success over all epochs of the common budget (the area under the curve, which separates
+configurations that all end near 1), each as interquartile mean with its 95% bootstrap CI, the
+median number of training episodes to the first epoch with test success >= 0.9, and the spread of
+r_c each level actually had (per-epoch std, p10 and p90 of r_c averaged over epochs and runs).
+
+With ``--check FILE`` it exits 1 unless FILE holds exactly this table between the markers
+``<!-- table:NAME -->`` and ``<!-- /table -->`` (NAME is the folder's name); tests run this.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from chac.results import Run, find_runs
+from chac.stats import summarise
+
+
+def _cell(values: list[float]) -> str:
+    s = summarise(values)
+    return f"{s.iqm:.2f} [{s.ci_low:.2f}, {s.ci_high:.2f}]"
+
+
+def _episodes_to(run: Run, level: float) -> float:
+    for row in run.rows:
+        if row["test/success"] >= level:
+            return row["episodes"]
+    return math.inf
+
+
+NORM_ORDER = ("history", "frozen", "window", "rank")
+
+
+def _key(run: Run) -> tuple[float, int, str]:
+    """(eta, order, label) of a run's configuration: HAC first, then by normaliser."""
+    eta = float(run.config.get("eta", 0.5))
+    if eta == 1.0:
+        return (-1.0, -1, "HAC (eta 1)")
+    norm = str(run.config.get("curiosity_norm", "history"))
+    order = NORM_ORDER.index(norm) if norm in NORM_ORDER else len(NORM_ORDER)
+    return (eta, order, f"CHAC eta {eta:g}, {norm}")
+
+
+def table(folder: Path) -> str:
+    runs = find_runs([folder])
+    if not runs:
+        raise SystemExit(f"no runs under {folder}")
+    groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[_key(r)].append(r)
+    # The common budget: the most epochs any run of the folder has; a run that ended by the early
+    # stop is carried at its last value over the rest (as chac plot does).
+    epochs = max(len(r.rows) for r in runs)
+    levels = int(runs[0].config.get("levels", 2))
+    lines = [
+        "| configuration | runs | episodes | env steps | final test success | mean test success "
+        "| episodes to 0.9 | r_c std | r_c p10 / p90 |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (_, _, label), members in sorted(groups.items()):
+        final = [r.rows[-1]["test/success"] for r in members]
+        curve = []
+        for r in members:
+            values = [row["test/success"] for row in r.rows]
+            carry = values[-1] if r.stopped_early else math.nan
+            values += [carry] * (epochs - len(values))
+            curve.append(float(np.mean(values)))
+        to_09 = [_episodes_to(r, 0.9) for r in members]
+        median_09 = float(np.median(to_09))
+        reached = sum(math.isfinite(v) for v in to_09)
+        to_cell = f"{median_09:.0f} ({reached}/{len(members)} reached)" if math.isfinite(median_09) else (
+            f"- ({reached}/{len(members)} reached)"
+        )
+        spread_std, spread_q = [], []
+        for i in range(levels):
+            col = f"level{i}/curiosity_std"
+            if not members[0].rows or col not in members[0].rows[0]:
+                continue
+            rows = [row for r in members for row in r.rows[1:]]  # epoch 1: before most updates
+            std = [row[col] for row in rows if math.isfinite(row[col])]
+            p10 = [row[f"level{i}/curiosity_p10"] for row in rows if math.isfinite(row[col])]
+            p90 = [row[f"level{i}/curiosity_p90"] for row in rows if math.isfinite(row[col])]
+            if std:
+                spread_std.append(f"L{i} {np.mean(std):.3f}")
+                spread_q.append(f"L{i} {np.mean(p10):.2f} / {np.mean(p90):.2f}")
+        episodes = max(int(r.rows[-1]["episodes"]) for r in members)
+        steps = float(np.mean([r.rows[-1]["env_steps"] for r in members]))
+        lines.append(
+            f"| {label} | {len(members)} | {episodes:,} | {steps:,.0f} | {_cell(final)} "
+            f"| {_cell(curve)} | {to_cell} | {', '.join(spread_std) or '-'} "
+            f"| {', '.join(spread_q) or '-'} |"
+        )
+    return "\n".join(lines)
+
+
+def embedded(doc: Path, name: str) -> str:
+    text = doc.read_text(encoding="utf-8")
+    start, end = f"<!-- table:{name} -->", "<!-- /table -->"
+    if start not in text:
+        raise SystemExit(f"{doc} has no {start} marker")
+    return text.split(start, 1)[1].split(end, 1)[0].strip()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=Path)
+    parser.add_argument("--check", type=Path, default=None, help="a markdown file that must hold the table")
+    args = parser.parse_args()
+    out = table(args.folder)
+    if args.check is not None:
+        if embedded(args.check, args.folder.name) != out:
+            name = args.folder.name
+            print(f"{args.check}: the table for {name} differs from the runs:\n{out}", file=sys.stderr)
+            return 1
+        return 0
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
