@@ -67,6 +67,32 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     assert state["partial_epoch"] is not None or state["epoch"] >= 1
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig):
+    # With one training episode per epoch every episode is an epoch's last: the stop must still
+    # end the run at the next boundary, not 200 epochs later, and resume exactly.
+    one = tiny_args(train_episodes=1, hidden="16,16", forward_model_hidden=16, pretrain_episodes=0)
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main(["train", "--run-dir", str(whole), "--epochs", "12", "--quiet", *one]) == 0
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "200", *one],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 120
+    while not (cut / "checkpoints" / "latest.pt").exists():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    state = checkpoint.load(cut / "checkpoints" / "latest.pt")
+    assert state["epoch"] < 12
+    assert main(["train", "--resume", str(cut), "--epochs", "12", "--quiet"]) == 0
+    assert rows(cut) == rows(whole)
+
+
 class NaNAfterSteps(PointFourRoomsEnv):
     """Returns a NaN observation from its 300th step on."""
 

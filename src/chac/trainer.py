@@ -495,7 +495,9 @@ class Trainer:
                 if update_stats is not None:
                     stats.updates.append(update_stats)
                 bar.update()
-                if self._stop_requested and episode < c.train_episodes:
+                # Honoured after every training episode, the epoch's last one included: a
+                # resumed run then goes straight to the epoch's test episodes.
+                if self._stop_requested:
                     self.elapsed += time.perf_counter() - started
                     self._partial = {
                         "epoch": epoch,
@@ -571,6 +573,9 @@ class Trainer:
                 writer.write(row)
                 if not c.quiet:
                     print(format_row(row, c.levels), flush=True)
+                if self._stop_requested and epoch < c.epochs and not self.should_stop():
+                    # Asked during the epoch's test episodes: the epoch's checkpoint is saved.
+                    raise TrainingInterrupted(str(self.run_dir), epoch, c.train_episodes)
                 if self.should_stop():
                     if not c.quiet:
                         print(
