@@ -50,12 +50,10 @@ def test_sigkill_at_random_moments_never_loses_or_duplicates_a_row(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
         latest = run / "checkpoints" / checkpoint.LATEST
-        if not latest.exists():  # killed inside the first epoch: nothing to resume, start afresh
+        if not latest.exists():  # killed inside the first epoch: it starts again from scratch
             resumed_from.append(0)
-            for leftover in run.iterdir():
-                if leftover.is_file():
-                    leftover.unlink()
-            assert main(["train", "--run-dir", str(run), *TINY]) == 0
+            again = ["--resume", str(run)] if trial % 2 else ["--run-dir", str(run), *TINY]
+            assert main(["train", *again]) == 0
         else:
             state = checkpoint.load(latest)  # never corrupt: loads, and its rows are complete
             assert len(state["history"]) == state["epoch"]
@@ -64,3 +62,42 @@ def test_sigkill_at_random_moments_never_loses_or_duplicates_a_row(tmp_path):
         assert rows(run) == expected, f"trial {trial}"
         assert not list((run / "checkpoints").glob(".*.tmp-*"))
     assert len(set(resumed_from)) > 1  # the kills really landed at different points
+
+
+def _killed_in_epoch_1(run: Path) -> None:
+    long_epoch = [*TINY, "--train-episodes", "400"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(run), *long_epoch],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 60
+    while not (run / "progress.csv").exists():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert not (run / "checkpoints" / checkpoint.LATEST).exists()
+
+
+def test_a_run_killed_before_its_first_checkpoint_can_be_resumed_from_scratch(tmp_path, capsys):
+    reference, run = tmp_path / "reference", tmp_path / "run"
+    assert main(["train", "--run-dir", str(reference), *TINY]) == 0
+    _killed_in_epoch_1(run)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--epochs", "1"]) == 0
+    assert "starting it again from scratch" in capsys.readouterr().out
+    # From scratch with its config.toml: the long first epoch it was started with.
+    assert [r["episodes"] for r in rows(run)][0] == "400"
+
+
+def test_the_same_command_starts_a_run_killed_before_its_first_checkpoint_again(tmp_path, capsys):
+    reference, run = tmp_path / "reference", tmp_path / "run"
+    assert main(["train", "--run-dir", str(reference), *TINY]) == 0
+    _killed_in_epoch_1(run)
+    capsys.readouterr()
+    assert main(["train", "--run-dir", str(run), *TINY]) == 0
+    assert "starting it again from scratch" in capsys.readouterr().err
+    assert rows(run) == rows(reference)
+    # Once it has a checkpoint, the same command is refused again (nothing is overwritten).
+    assert main(["train", "--run-dir", str(run), *TINY]) == 2

@@ -204,11 +204,18 @@ def _train(args: argparse.Namespace) -> int:
         trainer = Trainer.resume(given["resume"], epochs=epochs)
         if "quiet" in given:
             trainer.config.quiet = True
-        print(
-            f"chac train: resuming {trainer.run_dir} after epoch {trainer.epoch} "
-            f"(of {trainer.config.epochs})",
-            flush=True,
-        )
+        if trainer.restarted:
+            print(
+                f"chac train: {given['resume']} has no checkpoint (stopped before its first one): "
+                "starting it again from scratch with its config.toml",
+                flush=True,
+            )
+        else:
+            print(
+                f"chac train: resuming {trainer.run_dir} after epoch {trainer.epoch} "
+                f"(of {trainer.config.epochs})",
+                flush=True,
+            )
     else:
         file_values, cli_values = _train_values(given)
         config, origin = resolve(file_values, cli_values)

@@ -280,6 +280,8 @@ class Trainer:
         self._first_reset = True
         self.run_dir: Path | None = None
         self._resumed = False
+        self.restarted = False
+        """Set by :meth:`resume` when the run had no checkpoint and starts again from scratch."""
         self._stop_requested = False
         self._partial: dict[str, Any] | None = None
         """The episodes so far of an epoch interrupted by a stop request (saved in latest.pt)."""
@@ -348,10 +350,20 @@ class Trainer:
         try:
             path.mkdir(parents=True, exist_ok=True)
             if (path / "progress.csv").exists():
-                raise ConfigError(
-                    f"run directory {path} already holds a run (progress.csv); "
-                    f"continue it with --resume {path}"
-                )
+                if has_checkpoint(path) or _has_rows(path / "progress.csv"):
+                    raise ConfigError(
+                        f"run directory {path} already holds a run (progress.csv); "
+                        f"continue it with --resume {path}"
+                    )
+                # Killed before its first checkpoint: nothing of it can be continued, so the
+                # same command starts it again rather than sending the user round in a circle.
+                if not self.restarted:  # --resume has said so already
+                    print(
+                        f"chac train: {path} holds a run stopped before its first checkpoint; "
+                        "starting it again from scratch",
+                        file=sys.stderr,
+                        flush=True,
+                    )
             saved = {"chac_version": __version__, "git_commit": git_commit(), "train": c.to_dict()}
             (path / "config.toml").write_text(tomli_w.dumps(saved), encoding="utf-8")
         except OSError as e:
@@ -430,6 +442,11 @@ class Trainer:
         if epochs is not None:
             config = dataclasses.replace(config, epochs=epochs)
         checkpoint.remove_stale_temporaries(checkpoint.checkpoint_dir(run_dir))
+        if not has_checkpoint(run_dir) and not _has_rows(run_dir / "progress.csv"):
+            # Stopped before its first checkpoint: start it again, from scratch, with its config.
+            trainer = cls(dataclasses.replace(config, run_dir=str(run_dir)))
+            trainer.restarted = True
+            return trainer
         state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST)
         check_compatible(state, config, run_dir)
         trainer = cls(config)
@@ -614,6 +631,20 @@ class Trainer:
             and c.test_episodes > 0
             and float(np.mean(recent)) >= c.early_stop_success
         )
+
+
+def has_checkpoint(run_dir: str | Path) -> bool:
+    """Whether the run directory holds a latest checkpoint to continue from."""
+    return (checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST).is_file()
+
+
+def _has_rows(progress: Path) -> bool:
+    """Whether a progress.csv holds any epoch row (beyond its header)."""
+    try:
+        with open(progress, encoding="utf-8") as f:
+            return sum(1 for line in f if line.strip()) > 1
+    except OSError:
+        return False
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
