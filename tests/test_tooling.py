@@ -252,3 +252,12 @@ def test_plot_and_report_errors_are_one_line(tmp_path):
             [sys.executable, "-m", "chac.cli", *args], capture_output=True, text=True, timeout=60
         )
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_resume_with_more_epochs_keeps_config_toml_true(tmp_path):
+    run = tmp_path / "run"
+    Trainer(dataclasses.replace(TINY, epochs=2, run_dir=str(run))).train()
+    Trainer.resume(run, epochs=3).train()
+    saved = tomllib.loads((run / "config.toml").read_text())["train"]
+    assert saved["epochs"] == 3 and len(without_wall_time(run / "progress.csv")) == 3
+    assert not list(run.glob(".config.toml.tmp"))

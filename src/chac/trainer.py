@@ -364,8 +364,7 @@ class Trainer:
                         file=sys.stderr,
                         flush=True,
                     )
-            saved = {"chac_version": __version__, "git_commit": git_commit(), "train": c.to_dict()}
-            (path / "config.toml").write_text(tomli_w.dumps(saved), encoding="utf-8")
+            write_run_config(path, c)
         except OSError as e:
             raise ConfigError(f"cannot write run directory {path}: {e.strerror or e}") from None
         return path
@@ -439,6 +438,7 @@ class Trainer:
         """A trainer that continues the run in ``run_dir`` from its latest checkpoint."""
         run_dir = Path(run_dir)
         config = load_run_config(run_dir)
+        planned_epochs = config.epochs
         if epochs is not None:
             config = dataclasses.replace(config, epochs=epochs)
         checkpoint.remove_stale_temporaries(checkpoint.checkpoint_dir(run_dir))
@@ -459,6 +459,12 @@ class Trainer:
             ) from None
         trainer.run_dir = run_dir
         trainer._resumed = True
+        if config.epochs != planned_epochs:
+            # config.toml stays true: it says how many epochs the run is now meant to reach.
+            try:
+                write_run_config(run_dir, config)
+            except OSError as e:
+                raise ConfigError(f"cannot write {run_dir / 'config.toml'}: {e.strerror or e}") from None
         return trainer
 
     # --- the run -----------------------------------------------------------------------------
@@ -631,6 +637,15 @@ class Trainer:
             and c.test_episodes > 0
             and float(np.mean(recent)) >= c.early_stop_success
         )
+
+
+def write_run_config(run_dir: Path, config: TrainConfig) -> None:
+    """config.toml: the effective configuration, written atomically (temporary file, rename)."""
+    saved = {"chac_version": __version__, "git_commit": git_commit(), "train": config.to_dict()}
+    path = run_dir / "config.toml"
+    tmp = path.with_name(".config.toml.tmp")
+    tmp.write_text(tomli_w.dumps(saved), encoding="utf-8")
+    os.replace(tmp, path)
 
 
 def has_checkpoint(run_dir: str | Path) -> bool:
