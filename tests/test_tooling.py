@@ -206,8 +206,10 @@ def test_plot_draws_the_mean_and_std_over_seeds_per_configuration(tmp_path):
     np.testing.assert_allclose(hac.get_ydata(), [0.1, 0.3, 0.6])
     np.testing.assert_allclose(lines["eta=0.5 (2 seeds)"].get_ydata(), [0.4, 0.75, 0.85])
     np.testing.assert_allclose(lines["eta=0.25 (2 seeds)"].get_ydata(), [0.1, 0.4, 0.6])
-    band = ax.collections[2].get_paths()[0].vertices  # the eta=1 band: mean +- std (0.2 at the end)
-    assert band[:, 1].max() == pytest.approx(0.8) and band[:, 1].min() == pytest.approx(0.0)
+    # The eta=1 band: mean +- the sample std (0.2 * sqrt(2) at the end, 0.1 * sqrt(2) at epoch 1).
+    band = ax.collections[2].get_paths()[0].vertices
+    assert band[:, 1].max() == pytest.approx(0.6 + 0.2 * math.sqrt(2))
+    assert band[:, 1].min() == pytest.approx(0.1 - 0.1 * math.sqrt(2))
     steps = plot_curves(groups, x="steps").axes[0].lines[2]
     assert steps.get_xdata()[-1] == 300
     out = tmp_path / "fig.png"
@@ -225,7 +227,10 @@ def test_iqm_and_bootstrap_by_hand():
     assert (low, high) == (0.0, 1.0)
     s = summarise([0.0, 0.5, 1.0, 1.0])
     assert (s.n, s.mean, s.iqm) == (4, pytest.approx(0.625), pytest.approx(0.75))
-    assert s.std == pytest.approx(math.sqrt(((0.625) ** 2 + 0.125**2 + 2 * 0.375**2) / 4))
+    # The sample std (n - 1): 0.4787 here, where the population std would be 0.4146.
+    assert s.std == pytest.approx(math.sqrt(((0.625) ** 2 + 0.125**2 + 2 * 0.375**2) / 3))
+    assert summarise([0.64, 0.84]).std == pytest.approx(0.1414, abs=1e-4)
+    assert math.isnan(summarise([0.5]).std)
     assert s.ci_low <= s.iqm <= s.ci_high
 
 
@@ -241,7 +246,7 @@ def test_report_prints_final_success_per_configuration(tmp_path, capsys):
     assert next(line for line in out if line.startswith("eta=0.5")).split()[1:5] == [
         "1",
         "0.900",
-        "0.000",
+        "-",  # no sample std from one run
         "0.900",
     ]
 
@@ -261,3 +266,14 @@ def test_resume_with_more_epochs_keeps_config_toml_true(tmp_path):
     saved = tomllib.loads((run / "config.toml").read_text())["train"]
     assert saved["epochs"] == 3 and len(without_wall_time(run / "progress.csv")) == 3
     assert not list(run.glob(".config.toml.tmp"))
+
+
+def test_report_refuses_an_unknown_metric_and_says_95_percent(tmp_path, capsys):
+    fake_run(tmp_path, "h0", 1.0, 0, [0.0, 0.5])
+    assert main(["report", str(tmp_path), "--metric", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'nope' is not a column" in err[0]
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    out = capsys.readouterr().out
+    assert "95%" in out and "95%%" not in out

@@ -7,6 +7,7 @@ docstrings are the help texts). Every mistake of the user's gets one line on std
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -144,8 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser(
         "report",
         help="table of final success per configuration",
-        description="Final test success per configuration: mean, std, "
-        "interquartile mean and its 95%% bootstrap interval.",
+        description="Final test success per configuration: mean, sample std, "
+        "interquartile mean and its 95% bootstrap interval.",
     )
     report.add_argument("paths", nargs="+", metavar="RUN_DIR_OR_SWEEP")
     report.add_argument("--metric", default="test/success", help="a progress.csv column")
@@ -280,18 +281,25 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _or_dash(value: float) -> str:
+    return "-" if math.isnan(value) else f"{value:.3f}"
+
+
 def _report(args: argparse.Namespace) -> int:
     from chac.results import find_runs, group_runs
     from chac.stats import summarise
 
     groups = group_runs(find_runs(args.paths), args.group_by)
+    if any(args.metric not in r.rows[0] for rs in groups.values() for r in rs):
+        raise ConfigError(f"--metric {args.metric!r} is not a column of every run's progress.csv")
     width = max(len("configuration"), *(len(k) for k in groups))
-    print(f"{'configuration':<{width}}  runs  mean   std    IQM    95% CI (IQM)")
+    # std: the sample std (n - 1 in the denominator), blank for a single run.
+    print(f"{'configuration':<{width}}  runs  mean   std(s) IQM    95% CI (IQM)")
     for label, runs in groups.items():
         finals = [r.rows[-1].get(args.metric, float("nan")) for r in runs]
         s = summarise(finals)
         print(
-            f"{label:<{width}}  {s.n:4d}  {s.mean:.3f}  {s.std:.3f}  {s.iqm:.3f}  "
+            f"{label:<{width}}  {s.n:4d}  {s.mean:.3f}  {_or_dash(s.std):5s}  {s.iqm:.3f}  "
             f"[{s.ci_low:.3f}, {s.ci_high:.3f}]"
         )
     return 0

@@ -42,7 +42,9 @@ def curve(runs: list[Run], metric: str, x: str) -> tuple[np.ndarray, np.ndarray,
     with warnings.catch_warnings():  # before a run's first epoch there is nothing to average
         warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(ys, axis=0) if ys.size else ys
-        std = np.nanstd(ys, axis=0) if ys.size else ys
+        # The sample std over runs (ddof 1); 0 where only one run has a value.
+        count = np.sum(np.isfinite(ys), axis=0) if ys.size else ys
+        std = np.where(count > 1, np.nanstd(ys, axis=0, ddof=1), 0.0) if ys.size else ys
     return xs, mean, std
 
 
@@ -56,13 +58,15 @@ def plot_curves(
     x: str = "epochs",
     title: str | None = None,
 ) -> Figure:
-    """One line per configuration (mean over its seeds) with a +-std band."""
+    """One line per configuration (mean over its seeds) with a +- sample std band."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
     for label, runs in groups.items():
         xs, mean, std = curve(runs, metric, x)
         (line,) = ax.plot(xs, mean, label=f"{label} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
         ax.fill_between(xs, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("epoch" if x == "epochs" else "env steps")
+    ax.text(0.01, 0.99, "line: mean over seeds; band: +- sample std", transform=ax.transAxes,
+            fontsize="x-small", va="top", alpha=0.7)
     ax.set_ylabel(metric.replace("test/success", "test success rate"))
     if metric.endswith("success"):
         ax.set_ylim(-0.02, 1.02)

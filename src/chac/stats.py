@@ -54,4 +54,6 @@ class Summary:
 def summarise(values: Sequence[float], seed: int = 0) -> Summary:
     x = np.asarray(values, dtype=np.float64)
     low, high = bootstrap_ci(x, seed=seed)
-    return Summary(int(x.size), float(x.mean()), float(x.std()), iqm(x), low, high)
+    # The sample std (ddof 1): these are a few seeds drawn from many; NaN for a single run.
+    std = float(x.std(ddof=1)) if x.size > 1 else float("nan")
+    return Summary(int(x.size), float(x.mean()), std, iqm(x), low, high)
