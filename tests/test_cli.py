@@ -220,3 +220,56 @@ def test_existing_run_directory_is_not_overwritten(tmp_path):
     before = (run / "progress.csv").read_text()
     assert main(["train", "--run-dir", str(run), *TINY]) == 2
     assert (run / "progress.csv").read_text() == before
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--seed", "-1"],
+        ["--seed", str(2**32)],
+        ["--seed", str(2**64)],
+        ["--exp-name", "../../.."],
+        ["--exp-name", "a/b"],
+    ],
+)
+def test_bad_seed_or_exp_name_is_one_line_before_any_work(tmp_path, capsys, args):
+    assert main(["train", "--runs-dir", str(tmp_path / "runs"), *args, *TINY]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("seeds", ["-1", "0-4294967296", "0-100000", "5,4294967296", "3-1"])
+def test_bad_sweep_seeds_are_one_line(tmp_path, capsys, seeds):
+    assert main(["sweep", "--seeds", seeds, "--sweep-dir", str(tmp_path / "s"), *TINY]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--seeds" in err[0]
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize(
+    "text",
+    ['[train]\neta = 0.25\n[other]\nx = 1\n', '[training]\neta = 0.25\n', 'seed = 1\n[train2]\neta = 0.3\n'],
+)
+def test_config_tables_other_than_train_are_errors(tmp_path, capsys, text):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    assert main(["train", "--config", str(cfg), "--runs-dir", str(tmp_path / "runs"), *TINY]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown" in err[0]
+
+
+def test_a_saved_run_config_is_still_accepted(tmp_path):
+    first = tmp_path / "first"
+    assert main(["train", "--run-dir", str(first), "--eta", "0.25", *TINY]) == 0
+    again = tmp_path / "again"
+    assert main(["train", "--run-dir", str(again), "--config", str(first / "config.toml")]) == 0
+    assert 'eta = 0.25' in (again / "config.toml").read_text()
+
+
+def test_eval_refuses_a_seed_outside_the_range(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), *TINY]) == 0
+    capsys.readouterr()
+    assert main(["eval", str(run), "--seed", "-5"]) == 2
+    assert "[0, 2**32)" in capsys.readouterr().err

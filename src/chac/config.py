@@ -134,6 +134,11 @@ class TrainConfig:
             value = getattr(self, f.name)
             if isinstance(value, float) and not math.isfinite(value):
                 raise ConfigError(f"--{_flag(f.name)} must be a finite number, got {value}")
+        check_seed(self.seed, "--seed")
+        if self.exp_name and (
+            self.exp_name in (".", "..") or any(c in self.exp_name for c in "/\\\0")
+        ):
+            raise ConfigError(f"--exp-name must be a plain name (no path separators), got {self.exp_name!r}")
         if not 0.0 <= self.eta <= 1.0:
             raise ConfigError(f"--eta must lie in [0, 1], got {self.eta:g}")
         if not 1 <= self.levels <= 4:
@@ -202,6 +207,16 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+
+SEED_LIMIT = 2**32
+"""Seeds lie in [0, 2**32): what torch, numpy and the environments all accept."""
+
+
+def check_seed(seed: int, flag: str) -> None:
+    """One line for a seed outside [0, 2**32)."""
+    if not 0 <= seed < SEED_LIMIT:
+        raise ConfigError(f"{flag} must lie in [0, 2**32), got {seed}")
 
 
 ADAPTER_FIELDS = ("subgoal_low", "subgoal_high", "goal_threshold", "subgoal_threshold")
@@ -318,9 +333,16 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {p} is not valid TOML: {e}") from None
-    # A saved run config nests the options under [train]; a hand-written one may be flat.
+    # A saved run config nests the options under [train] (beside what wrote it); a hand-written
+    # one may be flat. Any other table would be silently ignored, so it is an error.
     if isinstance(raw.get("train"), dict):
+        others = sorted(set(raw) - {"train", "chac_version", "git_commit"})
+        if others:
+            raise ConfigError(f"config file {p}: unknown key or table {others[0]!r} beside [train]")
         raw = raw["train"]
+    for key, value in raw.items():
+        if isinstance(value, dict):
+            raise ConfigError(f"config file {p}: unknown table [{key}] (options go at the top or in [train])")
     out: dict[str, Any] = {}
     for key, value in raw.items():
         name = key.replace("-", "_")

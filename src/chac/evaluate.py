@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from chac import checkpoint
-from chac.config import ConfigError
+from chac.config import ConfigError, check_seed
 from chac.envs import make_hac_env
 from chac.trainer import build_hierarchy, load_run_config, resolve_device, test_seed
 
@@ -43,6 +43,8 @@ def evaluate(
     run_dir = Path(run_dir)
     if which not in (checkpoint.BEST.removesuffix(".pt"), checkpoint.LATEST.removesuffix(".pt")):
         raise ConfigError(f"--checkpoint must be best or latest, got {which!r}")
+    if seed is not None:
+        check_seed(seed, "--seed")
     config = load_run_config(run_dir)
     config = dataclasses.replace(config, device=device)
     state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / f"{which}.pt")

@@ -20,9 +20,12 @@ from typing import Any
 from tqdm import tqdm
 
 from chac import checkpoint
-from chac.config import ConfigError, TrainConfig, resolve
+from chac.config import ConfigError, TrainConfig, check_seed, resolve
 from chac.results import read_finished
 from chac.trainer import Trainer
+
+MAX_SEEDS = 10_000
+"""The most seeds one sweep may name (each is at least one training run)."""
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -36,13 +39,20 @@ def parse_seeds(text: str) -> list[int]:
                 lo, hi = int(first), int(last)
                 if hi < lo:
                     raise ValueError
+                for bound in (lo, hi):
+                    check_seed(bound, "--seeds")
+                if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+                    raise ConfigError(f"--seeds names more than {MAX_SEEDS:,} seeds, got {text!r}")
                 seeds += list(range(lo, hi + 1))
             else:
                 seeds.append(int(part))
+                check_seed(seeds[-1], "--seeds")
     except ValueError:
         raise ConfigError(f"--seeds must look like 0-6 or 0,2,5, got {text!r}") from None
-    if not seeds or any(s < 0 for s in seeds):
+    if not seeds:
         raise ConfigError(f"--seeds must be non-negative integers, got {text!r}")
+    if len(seeds) > MAX_SEEDS:
+        raise ConfigError(f"--seeds names more than {MAX_SEEDS:,} seeds, got {text!r}")
     return sorted(set(seeds))
 
 
