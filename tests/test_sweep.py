@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import csv
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -104,3 +107,81 @@ def test_bad_sweep_input_is_one_line(tmp_path):
     for args in (["--seeds", "x"], ["--eta", "2"], ["--workers", "0"], ["--env", "Nope-v0"]):
         out = sweep(tmp_path / "s", *args)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+LONG = tiny_args(train_episodes=40, hidden="16,16", forward_model_hidden=16)
+
+
+def _group_alive(pgid: int) -> list[int]:
+    """PIDs of the processes still in process group ``pgid``."""
+    alive = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                alive.append(int(entry.name))
+    return alive
+
+
+def _start_sweep(sweep_dir: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "sweep", "--sweep-dir", str(sweep_dir), "--workers", "2",
+         "--eta", "1,0.5", "--seeds", "0-3", "--epochs", "30", *LONG, *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal gives a command
+    )
+
+
+def _wait_for_runs(sweep_dir: Path, proc: subprocess.Popen, n: int) -> None:
+    deadline = time.time() + 120
+    while len(list(sweep_dir.glob("*/checkpoints/latest.pt"))) < n:
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.1)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", ["ctrl-c to the group", "sigterm to the parent"])
+def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
+    sweep_dir = tmp_path / "s"
+    proc = _start_sweep(sweep_dir)
+    _wait_for_runs(sweep_dir, proc, 2)
+    started = time.time()
+    if how.startswith("ctrl-c"):
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert time.time() - started < 60
+    assert proc.returncode == 130, err
+    lines = err.strip().splitlines()
+    assert "Traceback" not in err and lines[-1].startswith("chac sweep: interrupted:")
+    assert "2 stopped with a checkpoint, 6 never started" in lines[-1]
+    assert len(lines) <= 2
+    # No queued run started after the signal, and every worker is gone.
+    assert len([d for d in sweep_dir.iterdir() if d.is_dir()]) == 2
+    deadline = time.time() + 10
+    while _group_alive(proc.pid) and time.time() < deadline:
+        time.sleep(0.2)
+    assert _group_alive(proc.pid) == []
+    # The same command continues: the stopped runs resume, the others start.
+    logs = [p.read_text() for p in sweep_dir.glob("*/train.log")]
+    assert all("epoch   1" in log for log in logs)  # the workers' per-epoch lines
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_do_not_outlive_a_killed_sweep(tmp_path):
+    sweep_dir = tmp_path / "s"
+    proc = _start_sweep(sweep_dir)
+    _wait_for_runs(sweep_dir, proc, 2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    deadline = time.time() + 60
+    while _group_alive(proc.pid) and time.time() < deadline:
+        time.sleep(0.2)
+    assert _group_alive(proc.pid) == []
+    assert len([d for d in sweep_dir.iterdir() if d.is_dir()]) == 2

@@ -17,7 +17,7 @@ from typing import Any, NoReturn
 
 from chac.checkpoint import CheckpointError
 from chac.config import FIELD_TYPES, ConfigError, Floats, TrainConfig, coerce, field_docs, load_config_file
-from chac.errors import NonFiniteError, TrainingInterrupted
+from chac.errors import NonFiniteError, SweepInterrupted, TrainingInterrupted
 
 EXIT_USAGE = 2
 
@@ -361,6 +361,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"chac {args.command}: interrupted: {e} in {e.run_dir}; continue with: "
             f"chac train --resume {e.run_dir}",
+            file=sys.stderr,
+        )
+        return 130
+    except SweepInterrupted as e:
+        print(
+            f"chac sweep: interrupted: {e}; continue with the same command (sweep directory {e.sweep_dir})",
             file=sys.stderr,
         )
         return 130

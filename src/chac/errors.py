@@ -15,3 +15,13 @@ class TrainingInterrupted(Exception):
         self.run_dir = run_dir
         self.epoch = epoch
         self.episode = episode
+
+
+class SweepInterrupted(Exception):
+    """A sweep stopped on SIGINT/SIGTERM: no queued run started, the running ones checkpointed."""
+
+    def __init__(self, sweep_dir: str, finished: int, stopped: int, not_started: int):
+        super().__init__(
+            f"{finished} run(s) finished, {stopped} stopped with a checkpoint, {not_started} never started"
+        )
+        self.sweep_dir = sweep_dir

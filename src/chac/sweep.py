@@ -12,8 +12,12 @@ import dataclasses
 import multiprocessing
 import os
 import shutil
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +25,7 @@ from tqdm import tqdm
 
 from chac import checkpoint
 from chac.config import ConfigError, TrainConfig, check_seed, resolve
+from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
 from chac.trainer import Trainer
 
@@ -84,8 +89,9 @@ def plan(
             config, _ = resolve(file_values, {**cli_values, "eta": eta, "seed": seed})
             name = f"{config.env.replace('/', '-')}__{config.experiment()}__{seed}"
             # One core per run: a sweep fills the cores with runs rather than with one run's levels.
-            one_core = {"threads": 1, "update_threads": 1}
-            configs.append(dataclasses.replace(config, run_dir=str(sweep_dir / name), quiet=True, **one_core))
+            # Not quiet: the per-epoch lines go to the run's train.log.
+            per_run = {"threads": 1, "update_threads": 1, "quiet": False}
+            configs.append(dataclasses.replace(config, run_dir=str(sweep_dir / name), **per_run))
     return configs
 
 
@@ -106,6 +112,9 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
         TrainConfig(), **{k: tuple(v) if isinstance(v, list) else v for k, v in config_values.items()}
     )
     run_dir = Path(config.run_dir)
+    orphaned = _PARENT is not None and os.getppid() != _PARENT
+    if orphaned or (_STOP is not None and _STOP.is_set()):  # queued before the stop: never starts
+        return {"run_dir": str(run_dir), "status": "not started", "test_success": float("nan")}
     state = status(config)
     if state == "finished":
         done = read_finished(run_dir)
@@ -114,10 +123,18 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
     if state == "new" and run_dir.exists():
         shutil.rmtree(run_dir)  # nothing of it finished an epoch: start again cleanly
     run_dir.mkdir(parents=True, exist_ok=True)
-    with open(run_dir / "train.log", "a", encoding="utf-8") as log, contextlib.redirect_stdout(log):
+    log = open(run_dir / "train.log", "a", encoding="utf-8", buffering=1)  # noqa: SIM115
+    with log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
         resuming = state == "interrupted"
-        trainer = Trainer.resume(run_dir, epochs=config.epochs) if resuming else Trainer(config)
-        history = trainer.train()
+        _TRAINING.set()
+        try:
+            trainer = Trainer.resume(run_dir, epochs=config.epochs) if resuming else Trainer(config)
+            history = trainer.train()
+        except TrainingInterrupted as e:
+            print(f"interrupted: {e}", flush=True)
+            return {"run_dir": str(run_dir), "status": "stopped", "test_success": float("nan")}
+        finally:
+            _TRAINING.clear()
     last = history[-1]["test/success"] if history else float("nan")
     return {
         "run_dir": str(run_dir),
@@ -126,18 +143,116 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+_TRAINING = threading.Event()
+"""In a worker: set while a run trains (an orphaned worker waits for its checkpoint, then ends)."""
+_PARENT: int | None = None
+"""In a worker: the sweep's process id."""
+_STOP: Any = None
+"""In a worker: the sweep's stop event (set on SIGINT/SIGTERM); no run starts once it is set."""
+
+
+def _watch_parent(parent: int, stop: Any) -> None:
+    """In a worker: end with the sweep. The kernel sends SIGTERM when the parent dies (Linux), which
+    the trainer turns into a checkpoint at the next episode boundary; elsewhere a thread polls."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    # Between runs a worker ignores SIGINT/SIGTERM (a worker dying there would break the pool and
+    # take the running ones with it); the trainer catches both while it trains. The sweep stops
+    # the runs with SIGTERM, sent again every second until they have stopped.
+    global _STOP, _PARENT
+    _STOP, _PARENT = stop, parent
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    if os.getppid() != parent:  # the parent died before the death signal was armed
+        os._exit(1)
+
+    def poll() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        # Orphaned: ask a training run to checkpoint (again and again, in case it is starting),
+        # and end the process as soon as no run is training.
+        while _TRAINING.is_set():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=poll, name="chac-parent-watch", daemon=True).start()
+
+
 def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
-    """Each run in its own process, ``workers`` at a time."""
-    results = []
+    """Each run in its own process, ``workers`` at a time.
+
+    The first SIGINT or SIGTERM stops the sweep: no queued run starts, the running ones are asked
+    (SIGTERM) to checkpoint at their next episode boundary, and once they have,
+    :class:`SweepInterrupted` is raised. Workers never outlive the sweep (see :func:`_watch_parent`).
+    """
+    results: list[dict[str, Any]] = []
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter per worker (torch, MuJoCo)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(run_one, c.to_dict()): c for c in configs}
+    stop_event = ctx.Event()
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_watch_parent, initargs=(os.getpid(), stop_event)
+    )
+    stopping = threading.Event()
+    futures: dict[Any, TrainConfig] = {}
+
+    def stop_workers() -> None:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            with contextlib.suppress(ProcessLookupError, OSError):
+                os.kill(proc.pid, signal.SIGTERM)  # SIGTERM: a second SIGINT would abort a run
+
+    def request_stop(signum: int, frame: Any) -> None:
+        if not stopping.is_set():
+            print("chac sweep: stopping: the running runs checkpoint at their next episode", file=sys.stderr)
+        stopping.set()
+        stop_event.set()
+        for future in futures:
+            future.cancel()  # only those not yet running can be cancelled: no queued run starts
+        stop_workers()
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    signals = (signal.SIGINT, signal.SIGTERM)
+    previous = {sig: signal.signal(sig, request_stop) for sig in signals} if main_thread else {}
+    stopped = not_started = 0
+    try:
+        for c in configs:
+            futures[pool.submit(run_one, c.to_dict())] = c
+        pending = set(futures)
         with tqdm(total=len(futures), desc="runs", unit="run", disable=not sys.stderr.isatty()) as bar:
-            for future in as_completed(futures):
-                result = future.result()
-                results.append(result)
-                bar.update()
-                _report_line(result)
+            while pending:
+                done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+                if stopping.is_set():
+                    stop_workers()  # again: a worker may have been between runs or starting one
+                for future in done:
+                    if future.cancelled():
+                        continue
+                    try:
+                        result = future.result()
+                    except (KeyboardInterrupt, BrokenProcessPool):
+                        stopped += 1  # aborted by a second Ctrl-C: its last checkpoint stays
+                        continue
+                    if result["status"] == "stopped":
+                        stopped += 1
+                        continue
+                    if result["status"] == "not started":
+                        not_started += 1
+                        continue
+                    results.append(result)
+                    bar.update()
+                    _report_line(result)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if stopping.is_set():
+        not_started += sum(1 for f in futures if f.cancelled())
+        sweep_dir = str(Path(configs[0].run_dir).parent) if configs else ""
+        raise SweepInterrupted(sweep_dir, len(results), stopped, not_started)
     return sorted(results, key=lambda r: r["run_dir"])
 
 
