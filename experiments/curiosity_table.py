@@ -9,8 +9,10 @@ configurations that all end near 1), each as interquartile mean with its 95% boo
 median number of training episodes to the first epoch with test success >= 0.9, and the spread of
 r_c each level actually had (per-epoch std, p10 and p90 of r_c averaged over epochs and runs).
 
-With ``--check FILE`` it exits 1 unless FILE holds exactly this table between the markers
-``<!-- table:NAME -->`` and ``<!-- /table -->`` (NAME is the folder's name); tests run this.
+Runs are cut at ``--epochs`` (for ``ant``: 6, the budget every configuration reached) so that
+every configuration is compared at the same number of episodes. With ``--check FILE`` it exits 1
+unless FILE holds exactly this table between the markers ``<!-- table:NAME -->`` and
+``<!-- /table -->`` (NAME is the folder's name); tests run this.
 """
 
 from __future__ import annotations
@@ -52,10 +54,18 @@ def _key(run: Run) -> tuple[float, int, str]:
     return (eta, order, f"CHAC eta {eta:g}, {norm}")
 
 
-def table(folder: Path) -> str:
+BUDGETS = {"ant": 6}
+"""Epochs each run is cut at, per folder (the common budget where runs went on further)."""
+
+
+def table(folder: Path, max_epochs: int | None = None) -> str:
     runs = find_runs([folder])
     if not runs:
         raise SystemExit(f"no runs under {folder}")
+    max_epochs = max_epochs or BUDGETS.get(folder.name)
+    if max_epochs:
+        for r in runs:
+            del r.rows[max_epochs:]
     groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
     for r in runs:
         groups[_key(r)].append(r)
@@ -115,9 +125,10 @@ def embedded(doc: Path, name: str) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path)
+    parser.add_argument("--epochs", type=int, default=None, help="cut every run at this epoch")
     parser.add_argument("--check", type=Path, default=None, help="a markdown file that must hold the table")
     args = parser.parse_args()
-    out = table(args.folder)
+    out = table(args.folder, args.epochs)
     if args.check is not None:
         if embedded(args.check, args.folder.name) != out:
             name = args.folder.name
