@@ -273,3 +273,10 @@ def test_eval_refuses_a_seed_outside_the_range(tmp_path, capsys):
     capsys.readouterr()
     assert main(["eval", str(run), "--seed", "-5"]) == 2
     assert "[0, 2**32)" in capsys.readouterr().err
+
+
+def test_train_prints_the_run_directory_before_the_first_epoch(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), *tiny_args(epochs=2, time_scales=None)]) == 0
+    out = capsys.readouterr().out
+    assert out.index(f"run directory: {run}") < out.index("epoch   1")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -117,3 +120,14 @@ def test_describes_itself_for_hac():
     assert spec.state_dim == 2 and spec.action_dim == 2 and spec.goal_dim == 2
     np.testing.assert_array_equal(spec.subgoal_half_range, [1.0, 1.0])
     np.testing.assert_array_equal(spec.project_to_goal(np.array([0.1, 0.2])), [0.1, 0.2])
+
+
+def test_import_chac_registers_the_env_ids():
+    code = (
+        "import gymnasium as gym, chac; gym.register_envs(chac); "
+        "env = gym.make('chac/PointFourRooms-v0'); "
+        "print(sorted(i for i in gym.registry if i.startswith('chac/')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "chac/AntFourRooms-v0" in out.stdout and "chac/PointFourRooms-v0" in out.stdout

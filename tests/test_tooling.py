@@ -136,9 +136,13 @@ def test_run_directory_records_version_commit_and_tensorboard_scalars(tmp_path):
     events = EventAccumulator(str(run))
     events.Reload()
     rows = without_wall_time(run / "progress.csv")
-    for tag in ("test/success", "level0/critic_loss", "level1/curiosity_mean", "env_steps"):
+    tags = ("test/success", "level0/critic_loss", "level1/curiosity_mean", "level0/curiosity_std", "epoch")
+    for tag in tags:
         values = [e.value for e in events.Scalars(tag)]
         assert values == pytest.approx([float(r[tag]) for r in rows], rel=1e-6)
+    # The x axis is env steps; the hyperparameters are logged once as a text table.
+    assert [e.step for e in events.Scalars("epoch")] == [int(r["env_steps"]) for r in rows]
+    assert "config" in events.Tags()["tensors"] or "config/text_summary" in events.Tags()["tensors"]
 
 
 def test_eval_reproduces_the_recorded_test_success(tmp_path):

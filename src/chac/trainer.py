@@ -580,11 +580,16 @@ class Trainer:
         c = self.config
         if not self._resumed:
             self.run_dir = self._open_run_dir()
+            if not c.quiet:
+                print(f"run directory: {self.run_dir}", flush=True)  # at the start, not only the end
         assert self.run_dir is not None
         if self.should_stop() or self.epoch >= c.epochs:
             self._mark_finished()
             return self.history
-        with self._graceful_stop(), MetricsWriter(self.run_dir, self.columns, self.history) as writer:
+        with (
+            self._graceful_stop(),
+            MetricsWriter(self.run_dir, self.columns, self.history, c) as writer,
+        ):
             for epoch in range(self.epoch + 1, c.epochs + 1):
                 row = self.run_epoch(epoch)
                 self.epoch = epoch
@@ -699,7 +704,13 @@ def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) 
 class MetricsWriter:
     """progress.csv and TensorBoard scalars, one row per epoch."""
 
-    def __init__(self, run_dir: Path, columns: list[str], previous: list[dict[str, float]]):
+    def __init__(
+        self,
+        run_dir: Path,
+        columns: list[str],
+        previous: list[dict[str, float]],
+        config: TrainConfig | None = None,
+    ):
         self.path = run_dir / "progress.csv"
         self.columns = columns
         try:
@@ -714,6 +725,9 @@ class MetricsWriter:
         from torch.utils.tensorboard import SummaryWriter  # slow import: only when training
 
         self.tensorboard = SummaryWriter(log_dir=str(run_dir))
+        if config is not None and not previous:  # the run's hyperparameters, once, as a table
+            table = "\n".join(f"| {k} | {v} |" for k, v in config.to_dict().items())
+            self.tensorboard.add_text("config", "| option | value |\n|---|---|\n" + table, 0)
 
     def _write_csv(self, row: dict[str, float]) -> None:
         self.csv.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})
@@ -721,9 +735,10 @@ class MetricsWriter:
     def write(self, row: dict[str, float]) -> None:
         self._write_csv(row)
         self.file.flush()
-        step = int(row["epoch"])
+        # Env steps on the x axis, as RL curves are compared; the epoch is a scalar of its own.
+        step = int(row["env_steps"])
         for name, value in row.items():
-            if name != "epoch" and not (isinstance(value, float) and math.isnan(value)):
+            if name != "env_steps" and not (isinstance(value, float) and math.isnan(value)):
                 self.tensorboard.add_scalar(name, value, step)
         self.tensorboard.flush()
 
