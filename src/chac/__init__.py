@@ -2,8 +2,22 @@
 
 Importing chac registers its environment ids with Gymnasium (``chac/PointFourRooms-v0``,
 ``chac/AntFourRooms-v0``, ...), so ``gym.make`` and ``gym.register_envs(chac)`` work after it.
+``from chac import CHAC, HAC`` gives the Python API (:mod:`chac.api`).
 """
+
+from typing import Any
 
 __version__ = "0.1.0"
 
 from chac import envs as envs  # noqa: E402  (registers the env ids)
+
+__all__ = ["CHAC", "HAC", "__version__", "envs"]
+
+
+def __getattr__(name: str) -> Any:
+    # The API pulls in torch; loaded on first use so that `chac --help` stays quick.
+    if name in ("CHAC", "HAC"):
+        from chac import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'chac' has no attribute {name!r}")

@@ -22,7 +22,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +36,7 @@ from tqdm import tqdm
 
 from chac import __version__, checkpoint
 from chac.config import ConfigError, TrainConfig, load_config_file
-from chac.envs import make_hac_env
+from chac.envs import hac_env_of, make_hac_env
 from chac.envs.base import HACSpec
 from chac.errors import NonFiniteError, TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
@@ -253,7 +253,9 @@ class Trainer:
     same rows as an uninterrupted one.
     """
 
-    def __init__(self, config: TrainConfig):
+    def __init__(self, config: TrainConfig, env: gym.Env | Callable[[], gym.Env] | None = None):
+        """``env``: an env instance or a function that makes one, instead of ``config.env``'s id.
+        A function is called twice (training and test envs); an instance serves both."""
         config.validate()
         self.config = config
         self.device = resolve_device(config.device)
@@ -261,9 +263,16 @@ class Trainer:
         random.seed(config.seed)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
-        self.env, self.spec = make_hac_env(config)
-        # Test episodes run in an env of their own, reseeded every epoch (see test_seed).
-        self.test_env, _ = make_hac_env(config)
+        if env is None:
+            self.env, self.spec = make_hac_env(config)
+            # Test episodes run in an env of their own, reseeded every epoch (see test_seed).
+            self.test_env, _ = make_hac_env(config)
+        elif isinstance(env, gym.Env):
+            self.env, self.spec = hac_env_of(env, config)
+            self.test_env = self.env
+        else:
+            self.env, self.spec = hac_env_of(env(), config)
+            self.test_env, _ = hac_env_of(env(), config)
         self.hierarchy = build_hierarchy(config, self.spec, self.device, self.rng)
         self._update_workers = update_workers(config)
         self._update_pool: ThreadPoolExecutor | None = None
@@ -282,6 +291,8 @@ class Trainer:
         self._resumed = False
         self.restarted = False
         """Set by :meth:`resume` when the run had no checkpoint and starts again from scratch."""
+        self.epoch_callback: Callable[[dict[str, float]], bool | None] | None = None
+        """Called with each epoch's metrics row after its checkpoint; returning False stops."""
         self._stop_requested = False
         self._partial: dict[str, Any] | None = None
         """The episodes so far of an epoch interrupted by a stop request (saved in latest.pt)."""
@@ -604,6 +615,8 @@ class Trainer:
                 if self._stop_requested and epoch < c.epochs and not self.should_stop():
                     # Asked during the epoch's test episodes: the epoch's checkpoint is saved.
                     raise TrainingInterrupted(str(self.run_dir), epoch, c.train_episodes)
+                if self.epoch_callback is not None and self.epoch_callback(row) is False:
+                    break  # the caller (e.g. chac.CHAC.learn's callback) asked to stop here
                 if self.should_stop():
                     if not c.quiet:
                         print(

@@ -138,13 +138,20 @@ def make_hac_env(config: Any, render_mode: str | None = None) -> tuple[gym.Env, 
     options. Problems the user can fix (unknown id, an env that is not a goal env, information the
     adapter can neither find nor was given) raise :class:`chac.config.ConfigError` with one line.
     """
-    from chac.config import ADAPTER_FIELDS, ConfigError
+    from chac.config import ConfigError
 
     kwargs = {} if render_mode is None else {"render_mode": render_mode}
     try:
         env = make_env(config.env, **kwargs)
     except UnknownEnvError as e:
         raise ConfigError(str(e)) from None
+    return hac_env_of(env, config)
+
+
+def hac_env_of(env: gym.Env, config: Any) -> tuple[gym.Env, HACSpec]:
+    """An env instance made ready for HAC: chac's own as it is, any other goal env adapted."""
+    from chac.config import ADAPTER_FIELDS, ConfigError
+
     adapter_options = {name: tuple(getattr(config, name, ())) for name in ADAPTER_FIELDS}
     if isinstance(env.unwrapped, HACGoalEnv):
         given = [name for name, value in adapter_options.items() if value]
