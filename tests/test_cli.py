@@ -280,3 +280,12 @@ def test_train_prints_the_run_directory_before_the_first_epoch(tmp_path, capsys)
     assert main(["train", "--run-dir", str(run), *tiny_args(epochs=2, time_scales=None)]) == 0
     out = capsys.readouterr().out
     assert out.index(f"run directory: {run}") < out.index("epoch   1")
+
+
+def test_show_config_prints_the_presets_values_and_trains_nothing(tmp_path, capsys):
+    assert main(["train", "--env", "chac/AntFourRooms-v0", "--eta", "0.25", "--show-config",
+                 "--runs-dir", str(tmp_path / "runs")]) == 0
+    out = capsys.readouterr().out
+    assert "time_scales = 27,27  # preset" in out and "eta = 0.25  # cli" in out
+    assert "batch_size = 1024  # default" in out
+    assert not (tmp_path / "runs").exists()

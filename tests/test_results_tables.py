@@ -20,6 +20,8 @@ def _table_module():
 
 
 def _tables() -> list[str]:
+    if not DOC.is_file():
+        return []
     return re.findall(r"<!-- table:(\w+) -->", DOC.read_text(encoding="utf-8"))
 
 
@@ -32,3 +34,23 @@ def test_table_matches_the_committed_runs(name):
     module = _table_module()
     folder = ROOT / "docs/results/curiosity" / name
     assert module.embedded(DOC, name) == module.table(folder)
+
+
+def test_the_window_default_follows_from_the_committed_measurement():
+    # docs/method.md: W = 100 is the shortest window whose range moves by less than 0.2% per batch
+    # on average (point task, both levels); it has ~100x the history's r_c spread at level 0; even
+    # W = 1 leaves p90 - p10 under 0.08 (the errors are heavy-tailed).
+    import json
+
+    from chac.config import TrainConfig
+
+    line = (ROOT / "docs/results/curiosity_signal.jsonl").read_text().splitlines()[0]
+    levels = json.loads(line)["levels"]
+    for level in levels:
+        c = level["candidates"]
+        windows = sorted(int(k[6:]) for k in c if k.startswith("window"))
+        shortest = min(w for w in windows if c[f"window{w}"]["range_jitter_mean"] < 0.002)
+        assert shortest == TrainConfig.curiosity_window == 100
+        assert c["window1"]["rc_p90_p10"] < 0.08
+    c0 = levels[0]["candidates"]
+    assert c0["history"]["rc_std"] < 0.001 and c0["window100"]["rc_std"] / c0["history"]["rc_std"] > 90

@@ -7,6 +7,7 @@ docstrings are the help texts). Every mistake of the user's gets one line on std
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -91,6 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=argparse.SUPPRESS,
         help="continue the run in RUN_DIR from its latest checkpoint (only --epochs "
         "and --quiet may be given with it)",
+    )
+    train.add_argument(
+        "--show-config",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="print the configuration these options resolve to (defaults, preset, file, command "
+        "line, each value with where it came from) and exit without training",
     )
     add_train_options(train)
 
@@ -220,6 +228,10 @@ def _train(args: argparse.Namespace) -> int:
     else:
         file_values, cli_values = _train_values(given)
         config, origin = resolve(file_values, cli_values)
+        if "show_config" in given:
+            for name in config.to_dict():
+                print(f"{name} = {_format_default(getattr(config, name))}  # {origin[name]}")
+            return 0
         trainer = Trainer(config)
         config = trainer.config
         preset = [f"{n}={_format_default(getattr(config, n))}" for n, o in origin.items() if o == "preset"]
@@ -379,6 +391,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"chac {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `chac train --show-config | head`: the reader has gone
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":
