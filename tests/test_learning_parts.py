@@ -163,6 +163,10 @@ def test_replay_capacity_follows_the_paper():
     assert buffer_capacity(1, [27, 27], 500, 10_000_000) == 44_500
     assert buffer_capacity(0, [10, 10, 10], 500, 10_000_000) == 1_500_000
     assert buffer_capacity(0, [27, 27, 27], 500, 10_000_000) == 10_000_000  # capped
+    # From the options, not fixed numbers: 4 hindsight goals, or subgoals tested half the time.
+    assert buffer_capacity(0, [27, 27], 500, 10_000_000, her_goals=4) == 5 * 27 * 27 * 500
+    assert buffer_capacity(1, [27, 27], 500, 10_000_000, subgoal_test_prob=0.5) == (81 + 13) * 500
+    assert buffer_capacity(1, [27, 27], 500, 10_000_000, subgoal_test_prob=0.0) == 81 * 500
 
 
 def test_action_penalty_is_the_mean_squared_range_normalised_action():

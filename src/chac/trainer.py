@@ -74,11 +74,21 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
-def buffer_capacity(level: int, time_scales: list[int], episodes: int, cap: int) -> int:
-    """Transitions of ``episodes`` episodes at ``level``: per sequence 3H (+ int(0.3H) penalties
-    above level 0), times the sequences per episode, prod(H_j) of the levels above."""
+def buffer_capacity(
+    level: int,
+    time_scales: list[int],
+    episodes: int,
+    cap: int,
+    her_goals: int = 2,
+    subgoal_test_prob: float = 0.3,
+) -> int:
+    """Transitions of ``episodes`` episodes at ``level``: per sequence of H attempts, H hindsight
+    actions and her_goals x H hindsight goals (3H with 2 goals), plus int(subgoal_test_prob x H)
+    expected penalties above level 0; times the sequences per episode, prod(H_j) of the levels
+    above. The paper's settings give 1,093,500 and 44,500 for 2 levels x 27."""
     horizon = time_scales[level]
-    per_sequence = 3 * horizon + (int(0.3 * horizon) if level > 0 else 0)
+    penalties = int(subgoal_test_prob * horizon) if level > 0 else 0
+    per_sequence = (1 + her_goals) * horizon + penalties
     sequences = math.prod(time_scales[level + 1 :])
     return int(min(per_sequence * sequences * episodes, cap))
 
@@ -142,7 +152,9 @@ def build_hierarchy(
             offset, half_range = spec.subgoal_offset, spec.subgoal_half_range
         settings = LevelSettings(
             horizon=ts[i],
-            buffer_capacity=buffer_capacity(i, ts, config.buffer_episodes, config.buffer_cap),
+            buffer_capacity=buffer_capacity(
+                i, ts, config.buffer_episodes, config.buffer_cap, config.her_goals, config.subgoal_test_prob
+            ),
             eta=config.eta,
             gamma=config.gamma,
             actor_lr=config.actor_lr,
