@@ -116,9 +116,35 @@ def test_a_nan_observation_stops_training_and_keeps_the_last_checkpoint(tmp_path
     )
     assert code == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "non-finite observation" in err[0]
+    assert len(err) == 1 and "non-finite observation at step" in err[0]
     state = checkpoint.load(run / "checkpoints" / "latest.pt")  # the last good epoch, intact
     assert state["epoch"] >= 1 and len(rows(run)) == state["epoch"]
+
+
+class NaNAtReset(PointFourRoomsEnv):
+    """Returns a NaN in one key of the observation of its 3rd reset."""
+
+    key = "desired_goal"
+    resets = 0
+
+    def reset(self, **kwargs):
+        obs, info = super().reset(**kwargs)
+        NaNAtReset.resets += 1
+        if NaNAtReset.resets >= 3:
+            obs[NaNAtReset.key] = np.full(2, np.inf if NaNAtReset.key == "achieved_goal" else np.nan)
+        return obs, info
+
+
+@pytest.mark.parametrize("key", ["desired_goal", "achieved_goal", "observation"])
+def test_a_nan_in_any_key_at_reset_is_one_line(tmp_path, capsys, key):
+    if "chac-test/NaNReset-v0" not in gym.registry:
+        gym.register("chac-test/NaNReset-v0", entry_point=NaNAtReset)
+    NaNAtReset.resets, NaNAtReset.key = 0, key
+    run = str(tmp_path / "r")
+    code = main(["train", "--env", "chac-test/NaNReset-v0", "--run-dir", run, "--quiet", *TINY])
+    assert code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"non-finite {key} at reset" in err[0]
 
 
 def test_a_nan_loss_stops_training(tmp_path, capsys, monkeypatch):

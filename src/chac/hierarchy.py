@@ -57,6 +57,14 @@ class _Outcome:
     """The level used all its attempts without reaching its goal."""
 
 
+def _check_finite(obs: dict[str, Any], where: str) -> None:
+    """NaN or inf in any of the three keys would reach the actors and then the env: stop here."""
+    for key in ("observation", "achieved_goal", "desired_goal"):
+        value = obs.get(key)
+        if value is not None and not np.all(np.isfinite(np.asarray(value, dtype=np.float64))):
+            raise NonFiniteError(f"the environment returned a non-finite {key} at {where}")
+
+
 class Hierarchy:
     """k levels over one goal environment; runs episodes and, when training, fills the replays."""
 
@@ -130,6 +138,7 @@ class Hierarchy:
         self.episode_over = False
         self._given = [0] * self.k
         self._reached = [0] * self.k
+        _check_finite(obs, "reset")
         self.goals = [np.zeros(0)] * self.k
         self.goals[-1] = np.asarray(obs["desired_goal"], dtype=np.float64)
         outcome = self._run_level(self.k - 1, np.asarray(obs["observation"]), under_test=False)
@@ -145,9 +154,8 @@ class Hierarchy:
         obs, _, terminated, truncated, _ = self._env.step(action.astype(np.float32))
         self.steps += 1
         self.episode_over = bool(terminated or truncated)
+        _check_finite(obs, f"step {self.steps}")
         state = np.asarray(obs["observation"])
-        if not np.all(np.isfinite(state)):
-            raise NonFiniteError(f"the environment returned a non-finite observation at step {self.steps}")
         if self._on_step is not None:
             self._on_step()
         return state
