@@ -1,6 +1,9 @@
 """The tables of docs/results/curiosity.md, recomputed from the committed runs.
 
-    python experiments/curiosity_table.py docs/results/curiosity/point [--check docs/results/curiosity.md]
+    python experiments/curiosity_table.py docs/results/curiosity/point [--write|--check DOC]
+    python experiments/curiosity_table.py docs/results/curiosity_signal.jsonl --write DOC
+
+(DOC: docs/results/curiosity.md)
 
 Per configuration (the runs grouped by what differs between them: eta and the normaliser): runs,
 training episodes and env steps per run, the final test success (the last epoch's) and the mean
@@ -114,6 +117,38 @@ def table(folder: Path, max_epochs: int | None = None) -> str:
     return "\n".join(lines)
 
 
+SIGNAL_ROWS = [
+    ("history", "`history` (the paper's)"),
+    ("frozen", "`frozen` (the original code's)"),
+    ("window1", "`window`, W = 1 (the batch's own min/max)"),
+    ("window10", "`window`, W = 10"),
+    ("window40", "`window`, W = 40"),
+    ("window100", "`window`, W = 100 (the default)"),
+    ("window1000", "`window`, W = 1,000"),
+]
+
+
+def signal_table(jsonl: Path) -> str:
+    """The table of r_c spread per normaliser from benchmarks/curiosity_signal.py's first line."""
+    import json
+
+    levels = json.loads(jsonl.read_text(encoding="utf-8").splitlines()[0])["levels"]
+    lines = [
+        "| normaliser | level 0: std of r_c in a batch | level 0: p90 - p10 | level 1: std "
+        "| level 1: p90 - p10 | mean change of the range per batch (level 0) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, label in SIGNAL_ROWS:
+        c0, c1 = levels[0]["candidates"][key], levels[1]["candidates"][key]
+        lines.append(
+            f"| {label} | {c0['rc_std']:.4f} | {c0['rc_p90_p10']:.4f} | {c1['rc_std']:.4f} "
+            f"| {c1['rc_p90_p10']:.4f} | {100 * c0['range_jitter_mean']:.2f}% |"
+        )
+    # Ranks are uniform over [-1, 0] in every batch of n: std sqrt((n+1)/(12(n-1))), p90 - p10 0.8.
+    lines.append("| `rank` | 0.29 | 0.80 | 0.29 | 0.80 | none (no range) |")
+    return "\n".join(lines)
+
+
 def embedded(doc: Path, name: str) -> str:
     text = doc.read_text(encoding="utf-8")
     start, end = f"<!-- table:{name} -->", "<!-- /table -->"
@@ -122,16 +157,33 @@ def embedded(doc: Path, name: str) -> str:
     return text.split(start, 1)[1].split(end, 1)[0].strip()
 
 
+def write(doc: Path, name: str, content: str) -> None:
+    """Replace the table between ``<!-- table:name -->`` and ``<!-- /table -->`` in ``doc``."""
+    text = doc.read_text(encoding="utf-8")
+    start, end = f"<!-- table:{name} -->", "<!-- /table -->"
+    head, rest = text.split(start, 1)
+    tail = rest.split(end, 1)[1]
+    doc.write_text(f"{head}{start}\n{content}\n{end}{tail}", encoding="utf-8")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path)
     parser.add_argument("--epochs", type=int, default=None, help="cut every run at this epoch")
+    parser.add_argument("--write", type=Path, default=None, help="put the table into this markdown file")
     parser.add_argument("--check", type=Path, default=None, help="a markdown file that must hold the table")
     args = parser.parse_args()
-    out = table(args.folder, args.epochs)
+    if args.folder.suffix == ".jsonl":
+        out = signal_table(args.folder)
+        name = "signal"
+    else:
+        out = table(args.folder, args.epochs)
+        name = args.folder.name
+    if args.write is not None:
+        write(args.write, name, out)
+        return 0
     if args.check is not None:
-        if embedded(args.check, args.folder.name) != out:
-            name = args.folder.name
+        if embedded(args.check, name) != out:
             print(f"{args.check}: the table for {name} differs from the runs:\n{out}", file=sys.stderr)
             return 1
         return 0

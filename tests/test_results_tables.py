@@ -26,14 +26,19 @@ def _tables() -> list[str]:
 
 
 def test_the_doc_has_the_ablation_tables():
-    assert {"point", "ant"} <= set(_tables())
+    assert {"signal", "point", "ant"} <= set(_tables())
 
 
-@pytest.mark.parametrize("name", _tables())
+@pytest.mark.parametrize("name", [t for t in _tables() if t != "signal"])
 def test_table_matches_the_committed_runs(name):
     module = _table_module()
     folder = ROOT / "docs/results/curiosity" / name
     assert module.embedded(DOC, name) == module.table(folder)
+
+
+def test_the_signal_table_matches_the_committed_measurement():
+    module = _table_module()
+    assert module.embedded(DOC, "signal") == module.signal_table(ROOT / "docs/results/curiosity_signal.jsonl")
 
 
 def test_the_window_default_follows_from_the_committed_measurement():
