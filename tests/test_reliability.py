@@ -197,3 +197,45 @@ def test_resume_with_a_changed_config_names_the_difference(tmp_path):
         timeout=60,
     )
     assert result.returncode == 2 and "hidden" in result.stderr, result.stderr
+
+
+def _train_proc(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "train", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def test_two_trainers_started_together_on_one_run_directory(tmp_path):
+    run = tmp_path / "run"
+    args = ["--run-dir", str(run), "--epochs", "3", "--quiet", *TINY]
+    first, second = _train_proc(*args), _train_proc(*args)
+    results = [(p.wait(timeout=300), p.stderr.read()) for p in (first, second)]
+    codes = sorted(code for code, _ in results)
+    assert codes == [0, 2], results
+    refused = next(err for code, err in results if code == 2)
+    assert len(refused.strip().splitlines()) == 1 and "Traceback" not in refused
+    assert "in use by another chac process (PID" in refused or "already holds a run" in refused
+    assert len(rows(run)) == 3  # the winner's rows, not interleaved
+
+
+def test_resume_while_the_run_is_training_is_refused(tmp_path):
+    run = tmp_path / "run"
+    proc = _train_proc("--run-dir", str(run), "--epochs", "200", "--quiet", *TINY)
+    deadline = time.time() + 120
+    while not (run / "checkpoints" / "latest.pt").exists():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    resume = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--resume", str(run)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    assert resume.returncode == 2
+    assert f"in use by another chac process (PID {proc.pid})" in resume.stderr
+    assert len(resume.stderr.strip().splitlines()) == 1

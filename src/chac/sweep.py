@@ -27,6 +27,7 @@ from chac import checkpoint
 from chac.config import ConfigError, TrainConfig, check_seed, resolve
 from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
+from chac.run_lock import RunLock
 from chac.trainer import Trainer
 
 MAX_SEEDS = 10_000
@@ -121,6 +122,9 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
         assert done is not None  # status() just read it
         return {"run_dir": str(run_dir), "status": "skipped", "test_success": done["test_success"]}
     if state == "new" and run_dir.exists():
+        probe = RunLock(run_dir)
+        probe.acquire()  # another process training in it: refused, nothing is deleted
+        probe.release()
         shutil.rmtree(run_dir)  # nothing of it finished an epoch: start again cleanly
     run_dir.mkdir(parents=True, exist_ok=True)
     log = open(run_dir / "train.log", "a", encoding="utf-8", buffering=1)  # noqa: SIM115

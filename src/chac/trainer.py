@@ -42,6 +42,7 @@ from chac.errors import NonFiniteError, TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
 from chac.results import FINISHED
+from chac.run_lock import RunLock
 
 UPDATE_METRICS = (
     "q_mean",
@@ -305,6 +306,8 @@ class Trainer:
         """Set by :meth:`resume` when the run had no checkpoint and starts again from scratch."""
         self.epoch_callback: Callable[[dict[str, float]], bool | None] | None = None
         """Called with each epoch's metrics row after its checkpoint; returning False stops."""
+        self._lock: RunLock | None = None
+        """The run directory's lock, held while training."""
         self._stop_requested = False
         self._partial: dict[str, Any] | None = None
         """The episodes so far of an epoch interrupted by a stop request (saved in latest.pt)."""
@@ -372,8 +375,16 @@ class Trainer:
         path = Path(c.run_dir) if c.run_dir else Path(c.runs_dir) / run_name(c)
         try:
             path.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"cannot write run directory {path}: {e.strerror or e}") from None
+        # Locked before the check: of two trainers started together on one directory, one wins.
+        if self._lock is None or not self._lock.held:
+            self._lock = RunLock(path)
+            self._lock.acquire()
+        try:
             if (path / "progress.csv").exists():
                 if has_checkpoint(path) or _has_rows(path / "progress.csv"):
+                    self._lock.release()
                     raise ConfigError(
                         f"run directory {path} already holds a run (progress.csv); "
                         f"continue it with --resume {path}"
@@ -464,11 +475,24 @@ class Trainer:
         planned_epochs = config.epochs
         if epochs is not None:
             config = dataclasses.replace(config, epochs=epochs)
+        lock = RunLock(run_dir)
+        lock.acquire()  # refused while the run is still training in another process
+        try:
+            return cls._resume_locked(run_dir, config, planned_epochs, lock)
+        except BaseException:
+            lock.release()
+            raise
+
+    @classmethod
+    def _resume_locked(
+        cls, run_dir: Path, config: TrainConfig, planned_epochs: int, lock: RunLock
+    ) -> Trainer:
         checkpoint.remove_stale_temporaries(checkpoint.checkpoint_dir(run_dir))
         if not has_checkpoint(run_dir) and not _has_rows(run_dir / "progress.csv"):
             # Stopped before its first checkpoint: start it again, from scratch, with its config.
             trainer = cls(dataclasses.replace(config, run_dir=str(run_dir)))
             trainer.restarted = True
+            trainer._lock = lock
             return trainer
         state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST)
         check_compatible(state, config, run_dir)
@@ -482,6 +506,7 @@ class Trainer:
             ) from None
         trainer.run_dir = run_dir
         trainer._resumed = True
+        trainer._lock = lock
         if config.epochs != planned_epochs:
             # config.toml stays true: it says how many epochs the run is now meant to reach.
             try:
@@ -595,9 +620,15 @@ class Trainer:
         never duplicated.
         """
         try:
+            if self._resumed and self.run_dir is not None:
+                if self._lock is None:
+                    self._lock = RunLock(self.run_dir)
+                self._lock.acquire()
             return self._train_epochs()
         finally:
             self.close_update_threads()
+            if self._lock is not None:
+                self._lock.release()
 
     def _train_epochs(self) -> list[dict[str, float]]:
         c = self.config
