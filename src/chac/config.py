@@ -16,9 +16,10 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from chac.errors import ConfigError
+from chac.presets import preset_for
 
-class ConfigError(ValueError):
-    """A bad option value or config file; the CLI prints it as one line and exits with status 2."""
+__all__ = ["ADAPTER_FIELDS", "ConfigError", "TrainConfig", "coerce", "load_config_file", "resolve"]
 
 
 class Floats(tuple):
@@ -354,8 +355,6 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
 
 def resolve(file_values: dict[str, Any], cli_values: dict[str, Any]) -> tuple[TrainConfig, dict[str, str]]:
     """The effective config and, per field, where its value came from (default, preset, file, cli)."""
-    from chac.envs import preset_for  # late import: the registry imports the env modules
-
     env = cli_values.get("env") or file_values.get("env") or TrainConfig.env
     preset = preset_for(env)
     merged: dict[str, Any] = {}

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 
+class ConfigError(ValueError):
+    """A bad option value or config file; the CLI prints it as one line and exits with status 2."""
+
+
 class NonFiniteError(ArithmeticError):
     """A NaN or inf in an observation or a loss: training stops, the last good checkpoint stays."""
 

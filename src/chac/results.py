@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from chac.config import ConfigError
+from chac.errors import ConfigError
 
 FINISHED = "finished.json"
 """Written into the run directory by the trainer when training completed (see :func:`read_finished`)."""

@@ -11,7 +11,7 @@ import contextlib
 import os
 from pathlib import Path
 
-from chac.config import ConfigError
+from chac.errors import ConfigError
 
 try:
     import fcntl

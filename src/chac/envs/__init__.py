@@ -13,7 +13,9 @@ from typing import Any
 
 import gymnasium as gym
 
+from chac.config import ADAPTER_FIELDS
 from chac.envs.base import HACGoalEnv, HACSpec, goal_reached, hac_spec_of, sparse_reward
+from chac.errors import ConfigError
 
 __all__ = [
     "HACGoalEnv",
@@ -27,84 +29,7 @@ __all__ = [
     "sparse_reward",
 ]
 
-PRESETS: dict[str, dict[str, Any]] = {
-    # Small and fast: learned to >= 0.9 test success in about a minute on one core.
-    "chac/PointFourRooms-v0": {
-        "levels": 2,
-        "time_scales": (10, 10),
-        "train_episodes": 20,
-        "test_episodes": 25,
-        "pretrain_episodes": 10,
-        "batch_size": 256,
-        "forward_model_hidden": (64, 64),
-        "epochs": 30,
-    },
-    # The MuJoCo tasks, with the paper's settings (DESIGN sections 1 and 2): time scales of the HAC
-    # reference, 100 training and 25 test episodes per epoch, forward models of 3 x 256.
-    "chac/AntReacher-v0": {
-        "levels": 2,
-        "time_scales": (23, 23),
-        "train_episodes": 100,
-        "test_episodes": 25,
-        "forward_model_hidden": (256, 256, 256),
-        "action_noise": 0.2,
-        "subgoal_noise": 0.2,
-    },
-    "chac/AntFourRooms-v0": {
-        "levels": 2,
-        "time_scales": (27, 27),
-        "train_episodes": 100,
-        "test_episodes": 25,
-        "forward_model_hidden": (256, 256, 256),
-        "action_noise": 0.2,
-        "subgoal_noise": 0.2,
-    },
-    # Subgoals are joint angles with half-range 2pi: 0.1 keeps their noise near 0.6 rad; the HAC
-    # reference also used 0.1 on the UR5's motors.
-    "chac/UR5Reacher-v0": {
-        "levels": 3,
-        "time_scales": (10, 10, 10),
-        "train_episodes": 100,
-        "test_episodes": 25,
-        "forward_model_hidden": (256, 256, 256),
-        "action_noise": 0.1,
-        "subgoal_noise": 0.1,
-    },
-    # The Fetch tasks (docs/environments.md, "Presets"): a reacher goal lies at most about 0.31 m away,
-    # 7 full actions, so 2 levels x 10 leave room to spare; Causal dependency needs a detour over the
-    # button(s) before the target (25+ actions), and 3 levels give a level whose subgoals can be
-    # "the button" and then "the target".
-    "chac/FetchReacher-v0": {
-        "levels": 2,
-        "time_scales": (10, 10),
-        "train_episodes": 100,
-        "test_episodes": 25,
-        "forward_model_hidden": (256, 256, 256),
-    },
-    "chac/CausalDependency-v0": {
-        "levels": 3,
-        "time_scales": (10, 10, 10),
-        "train_episodes": 100,
-        "test_episodes": 25,
-        "forward_model_hidden": (256, 256, 256),
-    },
-    # The 6-joint arm reachers: a goal lies at most about 0.5 m from the start tip, 10 ik actions.
-    "chac/ArmReacher-v0": {
-        "levels": 2,
-        "time_scales": (10, 10),
-        "train_episodes": 100,
-        "test_episodes": 25,
-        "forward_model_hidden": (256, 256, 256),
-    },
-    "chac/CoppeliaReacher-v0": {
-        "levels": 2,
-        "time_scales": (10, 10),
-        "train_episodes": 100,
-        "test_episodes": 25,
-        "forward_model_hidden": (256, 256, 256),
-    },
-}
-"""Per-environment settings that replace the defaults; the command line overrides them."""
+from chac.presets import PRESETS, preset_for  # noqa: E402  (re-exported)
 
 _REGISTERED = {
     "chac/PointFourRooms-v0": "chac.envs.point_four_rooms:PointFourRoomsEnv",
@@ -121,9 +46,6 @@ for _env_id, _entry_point in _REGISTERED.items():
         gym.register(id=_env_id, entry_point=_entry_point)
 
 
-def preset_for(env_id: str) -> dict[str, Any]:
-    """The preset of an env id (empty for ids without one)."""
-    return dict(PRESETS.get(env_id, {}))
 
 
 class UnknownEnvError(ValueError):
@@ -138,8 +60,6 @@ def make_hac_env(config: Any, render_mode: str | None = None) -> tuple[gym.Env, 
     options. Problems the user can fix (unknown id, an env that is not a goal env, information the
     adapter can neither find nor was given) raise :class:`chac.config.ConfigError` with one line.
     """
-    from chac.config import ConfigError
-
     kwargs = {} if render_mode is None else {"render_mode": render_mode}
     try:
         env = make_env(config.env, **kwargs)
@@ -150,7 +70,6 @@ def make_hac_env(config: Any, render_mode: str | None = None) -> tuple[gym.Env, 
 
 def hac_env_of(env: gym.Env, config: Any) -> tuple[gym.Env, HACSpec]:
     """An env instance made ready for HAC: chac's own as it is, any other goal env adapted."""
-    from chac.config import ADAPTER_FIELDS, ConfigError
 
     adapter_options = {name: tuple(getattr(config, name, ())) for name in ADAPTER_FIELDS}
     if isinstance(env.unwrapped, HACGoalEnv):

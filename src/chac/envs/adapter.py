@@ -29,8 +29,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from chac.config import ConfigError
 from chac.envs.base import HACSpec
+from chac.errors import ConfigError
 
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 

@@ -29,7 +29,6 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from chac.config import ConfigError
 from chac.envs.arm_reacher import (
     BASE_POS,
     GOAL_HIGH,
@@ -41,6 +40,7 @@ from chac.envs.arm_reacher import (
     set_reacher_spaces,
 )
 from chac.envs.base import HACGoalEnv
+from chac.errors import ConfigError
 
 DEFAULT_HOST = "localhost"
 DEFAULT_PORT = 23000

@@ -38,8 +38,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
-from chac.config import ConfigError  # noqa: E402
 from chac.envs.mujoco_base import FRAME_SIZE, CameraView, MujocoGoalEnv  # noqa: E402
+from chac.errors import ConfigError  # noqa: E402
 
 TIMESTEP = 0.002
 """Physics step in seconds (that of gymnasium-robotics' Fetch scenes)."""
