@@ -185,3 +185,19 @@ def test_workers_do_not_outlive_a_killed_sweep(tmp_path):
         time.sleep(0.2)
     assert _group_alive(proc.pid) == []
     assert len([d for d in sweep_dir.iterdir() if d.is_dir()]) == 2
+
+
+def test_a_rerun_with_changed_options_is_refused_and_more_epochs_extend(tmp_path):
+    first = sweep(tmp_path, "--eta", "1", "--seeds", "0", "--epochs", "1")
+    assert first.returncode == 0, first.stderr
+    changed = sweep(tmp_path, "--eta", "1", "--seeds", "0", "--epochs", "2", "--batch-size", "32",
+                    "--train-episodes", "4")
+    assert changed.returncode == 2
+    err = changed.stderr.strip().splitlines()
+    assert len(err) == 1 and "--train-episodes" in err[0] and "--batch-size" in err[0]
+    run = tmp_path / "chac-PointFourRooms-v0__hac__0"
+    assert epochs_of(run) == ["1"]  # nothing ran
+    longer = sweep(tmp_path, "--eta", "1", "--seeds", "0", "--epochs", "2")
+    assert longer.returncode == 0 and "resumed" in longer.stdout
+    assert epochs_of(run) == ["1", "2"]
+    assert "epochs = 2" in (run / "config.toml").read_text()  # config.toml stays true

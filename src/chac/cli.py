@@ -336,6 +336,7 @@ def _sweep(args: argparse.Namespace) -> int:
     env = cli_values.get("env") or file_values.get("env") or TrainConfig.env
     sweep_dir = Path(args.sweep_dir or f"sweeps/{env.replace('/', '-')}__{time.strftime('%Y%m%d-%H%M%S')}")
     configs = sweep.plan(sweep_dir, etas, seeds, file_values, cli_values)
+    sweep.check_unchanged(configs)  # before any work: a changed option would extend runs silently
     sweep_dir.mkdir(parents=True, exist_ok=True)
     states = [sweep.status(c) for c in configs]
     print(

@@ -24,7 +24,7 @@ from typing import Any
 from tqdm import tqdm
 
 from chac import checkpoint
-from chac.config import ConfigError, TrainConfig, check_seed, resolve
+from chac.config import ConfigError, TrainConfig, check_seed, load_config_file, resolve
 from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
 from chac.run_lock import RunLock
@@ -94,6 +94,43 @@ def plan(
             per_run = {"threads": 1, "update_threads": 1, "quiet": False}
             configs.append(dataclasses.replace(config, run_dir=str(sweep_dir / name), **per_run))
     return configs
+
+
+MAY_DIFFER = frozenset({"epochs", "quiet", "threads", "update_threads", "run_dir", "runs_dir", "device"})
+"""Options a re-run of a sweep may change for runs it already holds (more epochs extend them)."""
+
+
+def changed_options(config: TrainConfig) -> list[str]:
+    """The options in which a run already in the sweep directory differs from the planned one."""
+    path = Path(config.run_dir) / "config.toml"
+    if not path.is_file():
+        return []
+    try:
+        saved = load_config_file(path)
+    except ConfigError:
+        return []  # unreadable: the run is started again or refused by the trainer
+    planned = config.to_dict()
+    differ = []
+    for name, value in planned.items():
+        if name in MAY_DIFFER:
+            continue
+        old = saved.get(name, getattr(TrainConfig, name, value))
+        old = list(old) if isinstance(old, tuple) else old
+        if old != value:
+            differ.append(name)
+    return differ
+
+
+def check_unchanged(configs: list[TrainConfig]) -> None:
+    """Refuse, in one line, a re-run whose options differ from the runs the directory holds."""
+    for config in configs:
+        differ = changed_options(config)
+        if differ:
+            flags = ", ".join("--" + n.replace("_", "-") for n in differ)
+            raise ConfigError(
+                f"{Path(config.run_dir).name} was made with other {flags} than now; use another "
+                "--sweep-dir for the new settings (only --epochs may change, to extend the runs)"
+            )
 
 
 def status(config: TrainConfig) -> str:
