@@ -289,3 +289,32 @@ def test_show_config_prints_the_presets_values_and_trains_nothing(tmp_path, caps
     assert "time_scales = 27,27  # preset" in out and "eta = 0.25  # cli" in out
     assert "batch_size = 1024  # default" in out
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--batch-size", str(10**12)],
+        ["--buffer-cap", str(10**12), "--buffer-episodes", str(10**12)],
+        ["--hidden", "200000,200000"],
+        ["--updates", str(10**10)],
+        ["--threads", str(10**12)],
+    ],
+)
+def test_sizes_the_machine_cannot_hold_are_one_line_before_any_work(tmp_path, capsys, args):
+    runs = tmp_path / "runs"
+    assert main(["train", "--runs-dir", str(runs), *TINY, *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert "memory" in err[0] or "at most" in err[0]
+    assert not runs.exists()
+
+
+def test_the_memory_estimate_of_the_papers_ant_setting():
+    from chac.resources import estimate
+
+    config, _ = __import__("chac.config", fromlist=["resolve"]).resolve({}, {"env": "chac/AntFourRooms-v0"})
+    parts = estimate(config, state_dim=29, goal_dim=3, subgoal_dim=5, action_dim=8)
+    # 1,093,500 x (2 x 29 + 8 + 5 + 2) + 44,500 x (58 + 5 + 3 + 2) float32s: about 0.31 GiB.
+    assert parts["replay"] == (1_093_500 * 73 + 44_500 * 68) * 4
+    assert parts["networks"] < 2**27 and parts["batches"] < 2**27

@@ -163,6 +163,8 @@ class TrainConfig:
         ):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
+        if self.threads > MAX_THREADS or self.update_threads > MAX_THREADS:
+            raise ConfigError(f"--threads and --update-threads must be at most {MAX_THREADS}")
         for name in ("test_episodes", "pretrain_episodes", "min_buffer", "update_threads"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"--{_flag(name)} must not be negative, got {getattr(self, name)}")
@@ -209,6 +211,9 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
 
+
+MAX_THREADS = 1024
+"""The most torch or update threads a run may ask for."""
 
 SEED_LIMIT = 2**32
 """Seeds lie in [0, 2**32): what torch, numpy and the environments all accept."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,3 +123,21 @@ class ReplayBuffer:
 
 
 _FIELDS = ("state", "action", "reward", "next_state", "goal", "done")
+
+def buffer_capacity(
+    level: int,
+    time_scales: list[int],
+    episodes: int,
+    cap: int,
+    her_goals: int = 2,
+    subgoal_test_prob: float = 0.3,
+) -> int:
+    """Transitions of ``episodes`` episodes at ``level``: per sequence of H attempts, H hindsight
+    actions and her_goals x H hindsight goals (3H with 2 goals), plus int(subgoal_test_prob x H)
+    expected penalties above level 0; times the sequences per episode, prod(H_j) of the levels
+    above. The paper's settings give 1,093,500 and 44,500 for 2 levels x 27."""
+    horizon = time_scales[level]
+    penalties = int(subgoal_test_prob * horizon) if level > 0 else 0
+    per_sequence = (1 + her_goals) * horizon + penalties
+    sequences = math.prod(time_scales[level + 1 :])
+    return int(min(per_sequence * sequences * episodes, cap))

@@ -34,13 +34,14 @@ import tomli_w
 import torch
 from tqdm import tqdm
 
-from chac import __version__, checkpoint
+from chac import __version__, checkpoint, resources
 from chac.config import ConfigError, TrainConfig, load_config_file
 from chac.envs import hac_env_of, make_hac_env
 from chac.envs.base import HACSpec
 from chac.errors import NonFiniteError, TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
+from chac.replay_buffer import buffer_capacity
 from chac.results import FINISHED
 from chac.run_lock import RunLock
 
@@ -75,23 +76,6 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
-def buffer_capacity(
-    level: int,
-    time_scales: list[int],
-    episodes: int,
-    cap: int,
-    her_goals: int = 2,
-    subgoal_test_prob: float = 0.3,
-) -> int:
-    """Transitions of ``episodes`` episodes at ``level``: per sequence of H attempts, H hindsight
-    actions and her_goals x H hindsight goals (3H with 2 goals), plus int(subgoal_test_prob x H)
-    expected penalties above level 0; times the sequences per episode, prod(H_j) of the levels
-    above. The paper's settings give 1,093,500 and 44,500 for 2 levels x 27."""
-    horizon = time_scales[level]
-    penalties = int(subgoal_test_prob * horizon) if level > 0 else 0
-    per_sequence = (1 + her_goals) * horizon + penalties
-    sequences = math.prod(time_scales[level + 1 :])
-    return int(min(per_sequence * sequences * episodes, cap))
 
 
 def available_cores() -> int:
@@ -286,6 +270,9 @@ class Trainer:
         else:
             self.env, self.spec = hac_env_of(env(), config)
             self.test_env, _ = hac_env_of(env(), config)
+        sp = self.spec
+        action_dim = int(np.asarray(sp.action_low).shape[0])
+        resources.check(config, sp.state_dim, sp.goal_dim, sp.subgoal_dim, action_dim)
         self.hierarchy = build_hierarchy(config, self.spec, self.device, self.rng)
         self._update_workers = update_workers(config)
         self._update_pool: ThreadPoolExecutor | None = None
