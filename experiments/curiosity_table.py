@@ -6,7 +6,8 @@
 (DOC: docs/results/curiosity.md)
 
 Per configuration (the runs grouped by what differs between them: eta and the normaliser): runs,
-training episodes and env steps per run, the final test success (the last epoch's) and the mean
+training episodes and env steps per run (the mean), core-hours (the runs' wall time added up, one
+core each, up to the budget's last epoch), the final test success (the last epoch's) and the mean
 test success over all epochs of the common budget (the area under the curve, which separates
 configurations that all end near 1), each as interquartile mean with its 95% bootstrap CI, the
 median number of training episodes to the first epoch with test success >= 0.9, and the spread of
@@ -77,9 +78,9 @@ def table(folder: Path, max_epochs: int | None = None) -> str:
     epochs = max(len(r.rows) for r in runs)
     levels = int(runs[0].config.get("levels", 2))
     lines = [
-        "| configuration | runs | episodes | env steps | final test success | mean test success "
-        "| episodes to 0.9 | r_c std | r_c p10 / p90 |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| configuration | runs | episodes | env steps | core-hours | final test success "
+        "| mean test success | episodes to 0.9 | r_c std | r_c p10 / p90 |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (_, _, label), members in sorted(groups.items()):
         final = [r.rows[-1]["test/success"] for r in members]
@@ -109,8 +110,9 @@ def table(folder: Path, max_epochs: int | None = None) -> str:
                 spread_q.append(f"L{i} {np.mean(p10):.2f} / {np.mean(p90):.2f}")
         episodes = max(int(r.rows[-1]["episodes"]) for r in members)
         steps = float(np.mean([r.rows[-1]["env_steps"] for r in members]))
+        hours = sum(r.rows[-1]["wall_time"] for r in members) / 3600  # one core per run
         lines.append(
-            f"| {label} | {len(members)} | {episodes:,} | {steps:,.0f} | {_cell(final)} "
+            f"| {label} | {len(members)} | {episodes:,} | {steps:,.0f} | {hours:.2f} | {_cell(final)} "
             f"| {_cell(curve)} | {to_cell} | {', '.join(spread_std) or '-'} "
             f"| {', '.join(spread_q) or '-'} |"
         )
