@@ -281,3 +281,29 @@ def test_report_refuses_an_unknown_metric_and_says_95_percent(tmp_path, capsys):
         main(["report", "--help"])
     out = capsys.readouterr().out
     assert "95%" in out and "95%%" not in out
+
+
+def test_a_run_found_twice_is_counted_once_and_few_runs_are_flagged(tmp_path, capsys):
+    fake_run(tmp_path / "local", "h0", 1.0, 0, [0.0, 0.5])
+    fake_run(tmp_path / "ray", "h0", 1.0, 0, [0.0, 0.5, 0.6])  # the same run, further along
+    fake_run(tmp_path / "local", "h1", 1.0, 1, [0.0, 0.7])
+    runs = find_runs([tmp_path])
+    assert len(runs) == 2 and {len(r.rows) for r in runs} == {2, 3}
+    assert "counted once" in capsys.readouterr().err
+    assert main(["report", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "2  " in out and out.rstrip().endswith("a bootstrap CI from so few is unreliable")
+
+
+def test_curves_by_steps_stop_where_a_run_stops(tmp_path):
+    fake_run(tmp_path, "a0", 1.0, 0, [0.0, 0.2, 0.4, 0.6])  # up to 400 steps
+    fake_run(tmp_path, "a1", 1.0, 1, [0.2, 0.4])  # interrupted at 200: the curve ends there
+    fake_run(tmp_path, "b0", 0.5, 0, [0.5, 1.0], early_stop=True)  # converged: carried on
+    fake_run(tmp_path, "b1", 0.5, 1, [0.3, 0.5, 0.7, 0.9])
+    fig = plot_curves(group_runs(find_runs([tmp_path])), x="steps")
+    lines = {line.get_label(): line for line in fig.axes[0].lines}
+    hac = lines["eta=1 (2 seeds)"]
+    after_first_epoch = hac.get_xdata() >= 100
+    assert hac.get_xdata()[-1] == 200 and np.all(np.isfinite(hac.get_ydata()[after_first_epoch]))
+    chac = lines["eta=0.5 (2 seeds)"]
+    assert chac.get_xdata()[-1] == 400 and chac.get_ydata()[-1] == pytest.approx((1.0 + 0.9) / 2)

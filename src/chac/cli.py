@@ -310,10 +310,13 @@ def _report(args: argparse.Namespace) -> int:
     for label, runs in groups.items():
         finals = [r.rows[-1].get(args.metric, float("nan")) for r in runs]
         s = summarise(finals)
+        few = " *" if s.n < 5 else ""
         print(
             f"{label:<{width}}  {s.n:4d}  {s.mean:.3f}  {_or_dash(s.std):5s}  {s.iqm:.3f}  "
-            f"[{s.ci_low:.3f}, {s.ci_high:.3f}]"
+            f"[{s.ci_low:.3f}, {s.ci_high:.3f}]{few}"
         )
+    if any(len(runs) < 5 for runs in groups.values()):
+        print("* fewer than 5 runs: a bootstrap CI from so few is unreliable")
     return 0
 
 

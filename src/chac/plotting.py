@@ -13,6 +13,7 @@ matplotlib.use("Agg")  # headless: files only
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from chac.results import Run  # noqa: E402
 
@@ -22,7 +23,8 @@ def curve(runs: list[Run], metric: str, x: str) -> tuple[np.ndarray, np.ndarray,
 
     By epochs: a run that ended by the early stop keeps its last value for the remaining epochs
     (its policy had converged); a run that is merely shorter counts only where it has epochs. By
-    env steps: each run is interpolated onto a common grid of steps, up to its last step.
+    env steps: each run is interpolated onto a common grid of steps, up to the last step that every
+    run (early-stopped ones aside) reached.
     """
     if x == "epochs":
         length = max(len(r.rows) for r in runs)
@@ -30,10 +32,15 @@ def curve(runs: list[Run], metric: str, x: str) -> tuple[np.ndarray, np.ndarray,
         xs = np.arange(1, length + 1, dtype=np.float64)
     elif x == "steps":
         steps = [np.asarray(r.column("env_steps")) for r in runs]
-        xs = np.linspace(0.0, max(s[-1] for s in steps), 100)
+        # Only as far as every run has data: past a run's last step the mean of the others is no
+        # longer the mean over the configuration's runs (the curve used to dip there). A run that
+        # ended by the early stop keeps its last value, as by epochs.
+        ends = [s[-1] for s, r in zip(steps, runs, strict=True) if not r.stopped_early]
+        end = min(ends) if ends else max(s[-1] for s in steps)
+        xs = np.linspace(0.0, end, 100)
         ys = np.array(
             [
-                np.interp(xs, s, r.column(metric), left=np.nan, right=np.nan)
+                np.interp(xs, s, r.column(metric), left=np.nan, right=r.column(metric)[-1])
                 for s, r in zip(steps, runs, strict=True)
             ]
         )
@@ -65,6 +72,8 @@ def plot_curves(
         (line,) = ax.plot(xs, mean, label=f"{label} ({len(runs)} seed{'s' if len(runs) > 1 else ''})")
         ax.fill_between(xs, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("epoch" if x == "epochs" else "env steps")
+    if x == "epochs":
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.text(0.01, 0.99, "line: mean over seeds; band: +- sample std", transform=ax.transAxes,
             fontsize="x-small", va="top", alpha=0.7)
     ax.set_ylabel(metric.replace("test/success", "test success rate"))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import sys
 import tomllib
 from collections import defaultdict
 from dataclasses import dataclass
@@ -93,7 +94,34 @@ def find_runs(paths: list[str | Path]) -> list[Run]:
     runs = [r for r in runs if r.rows]
     if not runs:
         raise ConfigError("the runs have no finished epoch yet")
-    return runs
+    return _once_each(runs)
+
+
+def _identity(run: Run) -> str:
+    """What makes two run directories the same run: the env, the configuration and the seed."""
+    keep = {k: v for k, v in run.config.items() if k in ("seed", "epochs") or k not in IGNORED_KEYS}
+    keep.pop("epochs", None)
+    return repr(sorted(keep.items()))
+
+
+def _once_each(runs: list[Run]) -> list[Run]:
+    """Runs found twice (e.g. a local and a Ray sweep of the same grid) counted once, with a warning;
+    the copy with the most epochs is kept."""
+    chosen: dict[str, Run] = {}
+    for run in runs:
+        key = _identity(run)
+        other = chosen.get(key)
+        if other is None:
+            chosen[key] = run
+            continue
+        keep, drop = (run, other) if len(run.rows) > len(other.rows) else (other, run)
+        chosen[key] = keep
+        print(
+            f"chac: warning: {drop.path} is the same run as {keep.path} (env, config and seed); "
+            "counted once",
+            file=sys.stderr,
+        )
+    return [r for r in runs if chosen[_identity(r)] is r]
 
 
 def group_runs(runs: list[Run], by: str | None = None) -> dict[str, list[Run]]:
