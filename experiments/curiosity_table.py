@@ -13,7 +13,7 @@ configurations that all end near 1), each as interquartile mean with its 95% boo
 median number of training episodes to the first epoch with test success >= 0.9, and the spread of
 r_c each level actually had (per-epoch std, p10 and p90 of r_c averaged over epochs and runs).
 
-Runs are cut at ``--epochs`` (for ``ant``: 6, the budget every configuration reached) so that
+Runs are cut at ``--epochs`` (for ``ant``: 5, the budget every configuration reached) so that
 every configuration is compared at the same number of episodes. With ``--check FILE`` it exits 1
 unless FILE holds exactly this table between the markers ``<!-- table:NAME -->`` and
 ``<!-- /table -->`` (NAME is the folder's name); tests run this.
@@ -58,7 +58,7 @@ def _key(run: Run) -> tuple[float, int, str]:
     return (eta, order, f"CHAC eta {eta:g}, {norm}")
 
 
-BUDGETS = {"ant": 6}
+BUDGETS = {"ant": 5}
 """Epochs each run is cut at, per folder (the common budget where runs went on further)."""
 
 
