@@ -27,19 +27,25 @@ def rows(run: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(f)]
 
 
-def test_ctrl_c_saves_a_checkpoint_and_resume_continues_exactly(tmp_path):
-    whole, cut = tmp_path / "whole", tmp_path / "cut"
-    assert main(["train", "--run-dir", str(whole), "--epochs", "4", "--quiet", *TINY]) == 0
+def _training_past_its_first_checkpoint(run: Path, *args: str) -> subprocess.Popen:
+    """``chac train --run-dir run ARGS`` in a subprocess, returned once epoch 1 is checkpointed."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "4", *TINY],
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(run), *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     deadline = time.time() + 120
-    while not (cut / "checkpoints" / "latest.pt").exists():  # epoch 1 finished: now mid-run
+    while not (run / "checkpoints" / "latest.pt").exists():  # epoch 1 finished: now mid-run
         assert time.time() < deadline and proc.poll() is None
         time.sleep(0.05)
+    return proc
+
+
+def test_ctrl_c_saves_a_checkpoint_and_resume_continues_exactly(tmp_path):
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main(["train", "--run-dir", str(whole), "--epochs", "4", "--quiet", *TINY]) == 0
+    proc = _training_past_its_first_checkpoint(cut, "--epochs", "4", *TINY)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -74,16 +80,7 @@ def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig):
     one = tiny_args(train_episodes=1, hidden="16,16", forward_model_hidden=16, pretrain_episodes=0)
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert main(["train", "--run-dir", str(whole), "--epochs", "12", "--quiet", *one]) == 0
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "200", *one],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.time() + 120
-    while not (cut / "checkpoints" / "latest.pt").exists():
-        assert time.time() < deadline and proc.poll() is None
-        time.sleep(0.05)
+    proc = _training_past_its_first_checkpoint(cut, "--epochs", "200", *one)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
@@ -223,11 +220,7 @@ def test_two_trainers_started_together_on_one_run_directory(tmp_path):
 
 def test_resume_while_the_run_is_training_is_refused(tmp_path):
     run = tmp_path / "run"
-    proc = _train_proc("--run-dir", str(run), "--epochs", "200", "--quiet", *TINY)
-    deadline = time.time() + 120
-    while not (run / "checkpoints" / "latest.pt").exists():
-        assert time.time() < deadline and proc.poll() is None
-        time.sleep(0.05)
+    proc = _training_past_its_first_checkpoint(run, "--epochs", "200", "--quiet", *TINY)
     resume = subprocess.run(
         [sys.executable, "-m", "chac.cli", "train", "--resume", str(run)],
         capture_output=True,

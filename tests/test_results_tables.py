@@ -59,3 +59,21 @@ def test_the_window_default_follows_from_the_committed_measurement():
         assert c["window1"]["rc_p90_p10"] < 0.08
     c0 = levels[0]["candidates"]
     assert c0["history"]["rc_std"] < 0.001 and c0["window100"]["rc_std"] / c0["history"]["rc_std"] > 90
+
+
+def test_frozen_gives_some_level_1_transitions_r_c_above_zero_and_history_never():
+    # docs/results/curiosity.md, section 2: frozen's unclipped r_c exceeds 0 at level 1 in every
+    # point run (per-epoch maxima 0.24 to 4.6); history, clipped, never does.
+    import csv
+
+    def max_r_c(run: Path, level: int) -> float:
+        with open(run / "progress.csv", newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r["epoch"] != "1"]
+        return max(float(r[f"level{level}/curiosity_max"]) for r in rows)
+
+    folder = ROOT / "docs/results/curiosity/point"
+    frozen = [max_r_c(run, 1) for run in folder.glob("*frozen*")]
+    assert len(frozen) == 5 and all(v > 0 for v in frozen)
+    assert round(min(frozen), 2) == 0.24 and round(max(frozen), 1) == 4.6
+    history = [max_r_c(run, level) for run in folder.glob("*chac-eta0.5__*") for level in (0, 1)]
+    assert len(history) == 10 and all(v <= 0 for v in history)
