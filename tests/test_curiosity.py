@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 from conftest import tiny_args
+from test_tooling import TINY as TOOLING_TINY
 
 from chac.cli import main
 from chac.config import ConfigError, TrainConfig, resolve
@@ -118,18 +119,8 @@ def test_run_names_carry_a_normaliser_that_is_not_the_papers():
     assert TrainConfig(eta=1.0, curiosity_norm="window").experiment() == "hac"
 
 
-TINY = TrainConfig(
-    levels=2,
-    time_scales=(5, 5),
-    epochs=3,
-    train_episodes=4,
-    test_episodes=2,
-    pretrain_episodes=1,
-    min_buffer=10,
-    updates=3,
-    batch_size=16,
-    forward_model_hidden=(16,),
-)
+# The tiny run of the tooling tests (a second or two), with 2 test episodes per epoch.
+TINY = dataclasses.replace(TOOLING_TINY, test_episodes=2)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
