@@ -307,3 +307,14 @@ def test_curves_by_steps_stop_where_a_run_stops(tmp_path):
     assert hac.get_xdata()[-1] == 200 and np.all(np.isfinite(hac.get_ydata()[after_first_epoch]))
     chac = lines["eta=0.5 (2 seeds)"]
     assert chac.get_xdata()[-1] == 400 and chac.get_ydata()[-1] == pytest.approx((1.0 + 0.9) / 2)
+
+
+def test_eval_fps_sets_the_videos_frame_rate(tmp_path, capsys):
+    from PIL import Image
+
+    Trainer(dataclasses.replace(TINY, epochs=1, run_dir=str(tmp_path / "run"))).train()
+    out = tmp_path / "slow.gif"
+    assert main(["eval", str(tmp_path / "run"), "--episodes", "1", "--video", str(out), "--fps", "5"]) == 0
+    assert Image.open(out).info["duration"] == 200  # ms per frame at 5 fps
+    assert main(["eval", str(tmp_path / "run"), "--fps", "0"]) == 2
+    assert "--fps must be 1 to 240" in capsys.readouterr().err

@@ -128,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="record the episodes to OUT (.mp4 or .gif) with goal and subgoal markers",
     )
     ev.add_argument("--device", default="cpu", help="torch device [default: cpu]")
+    ev.add_argument("--fps", type=int, default=25, help="frames per second of the video [default: 25]")
 
     plot = sub.add_parser(
         "plot",
@@ -265,6 +266,7 @@ def _eval(args: argparse.Namespace) -> int:
         seed=args.seed,
         video=args.video,
         device=args.device,
+        fps=args.fps,
     )
     print(
         f"{args.checkpoint} policy (epoch {result.epoch}): success rate {result.success_rate:.3f} "

@@ -45,6 +45,8 @@ def evaluate(
         raise ConfigError(f"--checkpoint must be best or latest, got {which!r}")
     if seed is not None:
         check_seed(seed, "--seed")
+    if not 1 <= fps <= 240:
+        raise ConfigError(f"--fps must be 1 to 240, got {fps}")
     config = load_run_config(run_dir)
     config = dataclasses.replace(config, device=device)
     state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / f"{which}.pt")
