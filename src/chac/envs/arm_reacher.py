@@ -21,18 +21,13 @@ threshold 0.05 (DESIGN gives none; the end goal's). Every episode starts from ``
 from __future__ import annotations
 
 import math
-import os
-import sys
 from typing import Any
 
-if sys.platform.startswith("linux"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
 from chac.envs.mujoco_base import CameraView, MujocoGoalEnv, visual_xml  # noqa: E402
+from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
 
 BASE_POS = (0.4, 0.0, 0.9)
 """Where the arm's base stands (on a pedestal); the goal box lies 0.4 to 0.6 in front of it."""

@@ -32,18 +32,11 @@ threshold 0.041 (DESIGN gives none; the end goal's).
 
 from __future__ import annotations
 
-import os
-import sys
-
-# The GL backend is chosen when mujoco is first imported; EGL renders without a display.
-if sys.platform.startswith("linux"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from chac.envs.fetch_base import MAX_DELTA, SUBSTEPS, TIMESTEP, FetchGoalEnv, fetch_scene_xml  # noqa: E402
 from chac.envs.mujoco_base import CameraView  # noqa: E402
+from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
 
 TABLE_CENTRE = np.array([0.922, 0.25])
 """xy of the table's centre: objects and subgoals are drawn around it."""

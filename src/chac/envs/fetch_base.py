@@ -23,22 +23,16 @@ position and the simulation runs 10 actions' worth of physics with the mocap tar
 from __future__ import annotations
 
 import importlib.util
-import os
-import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-# The GL backend is chosen when mujoco is first imported; EGL renders without a display.
-if sys.platform.startswith("linux"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
 from chac.envs.mujoco_base import FRAME_SIZE, CameraView, MujocoGoalEnv  # noqa: E402
+from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
 from chac.errors import ConfigError  # noqa: E402
 
 TIMESTEP = 0.002

@@ -13,21 +13,15 @@ the scene as user geoms, so they never take part in the physics.
 
 from __future__ import annotations
 
-import os
-import sys
 import warnings
 from dataclasses import dataclass
 from typing import Any
 
-# The GL backend is chosen when mujoco is imported; EGL renders without a display.
-if sys.platform.startswith("linux"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
 from chac.envs.base import HACGoalEnv  # noqa: E402
+from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
 
 GOAL_COLOUR = (0.9, 0.1, 0.1, 1.0)
 """RGBA of the end-goal marker (red)."""
