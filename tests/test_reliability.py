@@ -232,3 +232,32 @@ def test_resume_while_the_run_is_training_is_refused(tmp_path):
     assert resume.returncode == 2
     assert f"in use by another chac process (PID {proc.pid})" in resume.stderr
     assert len(resume.stderr.strip().splitlines()) == 1
+
+
+def test_a_full_disk_is_one_line_and_exit_1_and_the_checkpoint_stays(tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 0
+    good = (run / "checkpoints" / "latest.pt").read_bytes()
+
+    def full(*args, **kwargs):  # what torch.save raises when the disk fills up mid-write
+        raise RuntimeError("[enforce fail at inline_container.cc] PytorchStreamWriter failed writing file")
+
+    monkeypatch.setattr(torch, "save", full)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--epochs", "2", "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write checkpoint" in err[0] and "previous one is intact" in err[0]
+    assert (run / "checkpoints" / "latest.pt").read_bytes() == good
+    assert not list((run / "checkpoints").glob(".*.tmp-*"))
+
+
+def test_a_full_disk_for_progress_csv_is_one_line(tmp_path, capsys, monkeypatch):
+    from chac.trainer import MetricsWriter
+
+    def full(self, row):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(MetricsWriter, "_write_csv", full)
+    assert main(["train", "--run-dir", str(tmp_path / "run"), "--epochs", "1", "--quiet", *TINY]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0]

@@ -18,6 +18,7 @@ import torch
 from chac import checkpoint
 from chac.cli import main
 from chac.config import TrainConfig
+from chac.errors import RunFault
 from chac.evaluate import evaluate
 from chac.plotting import plot_curves
 from chac.results import find_runs, group_runs
@@ -104,7 +105,7 @@ def test_a_checkpoint_write_that_fails_half_way_keeps_the_good_one(tmp_path, mon
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(torch, "save", half_write)
-    with pytest.raises(checkpoint.CheckpointError, match="No space left on device"):
+    with pytest.raises(RunFault, match="No space left on device"):
         checkpoint.save_atomic({"format_version": 1, "value": torch.arange(5)}, path)
     assert path.read_bytes() == good
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind

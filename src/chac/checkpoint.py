@@ -15,6 +15,8 @@ from typing import Any
 
 import torch
 
+from chac.errors import RunFault
+
 FORMAT_VERSION = 1
 """Version of the checkpoint layout; a reader refuses newer ones."""
 LATEST = "latest.pt"
@@ -42,10 +44,12 @@ def save_atomic(state: dict[str, Any], path: str | Path) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except OSError as e:
+    except (OSError, RuntimeError) as e:
+        # A full disk shows as OSError from the file, or as RuntimeError from torch.save's writer.
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise CheckpointError(f"cannot write checkpoint {path}: {e.strerror or e}") from None
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e).splitlines()[0]
+        raise RunFault(f"cannot write checkpoint {path}: {reason}; the previous one is intact") from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()

@@ -18,7 +18,7 @@ from typing import Any, NoReturn
 
 from chac.checkpoint import CheckpointError
 from chac.config import FIELD_TYPES, ConfigError, Floats, TrainConfig, coerce, field_docs, load_config_file
-from chac.errors import NonFiniteError, SweepInterrupted, TrainingInterrupted
+from chac.errors import NonFiniteError, RunFault, SweepInterrupted, TrainingInterrupted
 
 EXIT_USAGE = 2
 
@@ -388,6 +388,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
+    except RunFault as e:
+        print(f"chac {args.command}: error: {e}", file=sys.stderr)
+        return 1
     except NonFiniteError as e:
         print(
             f"chac {args.command}: error: training stopped: {e}; the last good checkpoint is kept",

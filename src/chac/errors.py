@@ -29,3 +29,8 @@ class SweepInterrupted(Exception):
             f"{finished} run(s) finished, {stopped} stopped with a checkpoint, {not_started} never started"
         )
         self.sweep_dir = sweep_dir
+
+
+class RunFault(RuntimeError):
+    """A fault of the machine, not of the input (a full disk, say): one line and exit status 1;
+    the last good checkpoint stays."""

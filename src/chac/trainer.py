@@ -38,7 +38,7 @@ from chac import __version__, checkpoint, resources
 from chac.config import ConfigError, TrainConfig, load_config_file
 from chac.envs import hac_env_of, make_hac_env
 from chac.envs.base import HACSpec
-from chac.errors import NonFiniteError, TrainingInterrupted
+from chac.errors import NonFiniteError, RunFault, TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
 from chac.replay_buffer import buffer_capacity
@@ -776,6 +776,14 @@ class MetricsWriter:
         self.csv.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})
 
     def write(self, row: dict[str, float]) -> None:
+        try:
+            self._write(row)
+        except OSError as e:
+            raise RunFault(
+                f"cannot write {self.path}: {e.strerror or e}; the epoch's checkpoint is saved"
+            ) from None
+
+    def _write(self, row: dict[str, float]) -> None:
         self._write_csv(row)
         self.file.flush()
         # Env steps on the x axis, as RL curves are compared; the epoch is a scalar of its own.
