@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import subprocess
 import sys
 import tomllib
@@ -318,3 +319,33 @@ def test_the_memory_estimate_of_the_papers_ant_setting():
     # 1,093,500 x (2 x 29 + 8 + 5 + 2) + 44,500 x (58 + 5 + 3 + 2) float32s: about 0.31 GiB.
     assert parts["replay"] == (1_093_500 * 73 + 44_500 * 68) * 4
     assert parts["networks"] < 2**27 and parts["batches"] < 2**27
+
+
+@pytest.mark.parametrize(
+    ("module", "text"),
+    [
+        ("badmod", "raise RuntimeError('boom')\n"),
+        ("synmod", "def (:\n"),
+        ("impmod", "import no_such_pkg_xyz\n"),
+    ],
+)
+def test_an_env_module_that_fails_to_import_is_one_line(tmp_path, module, text):
+    (tmp_path / f"{module}.py").write_text(text)
+    result = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "train", "--env", f"{module}:X-v0", "--run-dir", str(tmp_path)],
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(tmp_path)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    err = result.stderr.strip().splitlines()
+    assert len(err) == 1 and f"cannot make env '{module}:X-v0'" in err[0]
+
+
+@pytest.mark.parametrize("env", ["::a::b", "a:", ":b"])
+def test_a_malformed_env_id_is_one_line(capsys, env):
+    assert main(["train", "--env", env, *TINY]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "MODULE:NAME" in err[0]

@@ -123,6 +123,8 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
     An id that is not registered yet may be one of gymnasium-robotics' (FetchReach-v4,
     PointMaze_UMaze-v3, ...), so that package is imported, when installed, before giving up.
     """
+    if env_id.count(":") > 1 or env_id.startswith(":") or env_id.endswith(":"):
+        raise UnknownEnvError(f"an env id is NAME or MODULE:NAME (chac/PointFourRooms-v0), got {env_id!r}")
     if env_id not in gym.registry and ":" not in env_id:
         _register_robotics_envs()
         if env_id.startswith("AdroitHand") and _adroit_notice:
@@ -138,3 +140,12 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
         return gym.make(env_id, disable_env_checker=True, **kwargs)
     except (gym.error.Error, ModuleNotFoundError) as e:
         raise UnknownEnvError(f"cannot make env {env_id!r}: {e}") from None
+    except ConfigError:
+        raise  # chac's own envs say what is wrong in one line already
+    except Exception as e:  # noqa: BLE001  (a user's module may raise anything while importing)
+        module = env_id.split(":", 1)[0] if ":" in env_id else "its entry point"
+        first = str(e).splitlines()[0] if str(e) else ""
+        raise UnknownEnvError(
+            f"cannot make env {env_id!r}: importing or constructing {module} raised "
+            f"{type(e).__name__}{': ' + first if first else ''}"
+        ) from None
