@@ -201,3 +201,14 @@ def test_a_rerun_with_changed_options_is_refused_and_more_epochs_extend(tmp_path
     assert longer.returncode == 0 and "resumed" in longer.stdout
     assert epochs_of(run) == ["1", "2"]
     assert "epochs = 2" in (run / "config.toml").read_text()  # config.toml stays true
+
+
+@pytest.mark.parametrize("where", ["a file", "under a file"])
+def test_a_sweep_dir_that_cannot_be_used_is_one_line(tmp_path, where):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    target = blocker if where == "a file" else blocker / "sub"
+    out = sweep(target, "--eta", "1", "--seeds", "0", "--epochs", "1")
+    assert out.returncode == 2
+    err = out.stderr.strip().splitlines()
+    assert len(err) == 1 and "cannot use --sweep-dir" in err[0]

@@ -342,7 +342,13 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep_dir = Path(args.sweep_dir or f"sweeps/{env.replace('/', '-')}__{time.strftime('%Y%m%d-%H%M%S')}")
     configs = sweep.plan(sweep_dir, etas, seeds, file_values, cli_values)
     sweep.check_unchanged(configs)  # before any work: a changed option would extend runs silently
-    sweep_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        probe = sweep_dir / ".chac-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(f"cannot use --sweep-dir {sweep_dir}: {e.strerror or e}") from None
     states = [sweep.status(c) for c in configs]
     print(
         f"chac sweep: {len(configs)} runs in {sweep_dir} ({states.count('finished')} finished, "
