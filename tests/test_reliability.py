@@ -261,3 +261,29 @@ def test_a_full_disk_for_progress_csv_is_one_line(tmp_path, capsys, monkeypatch)
     assert main(["train", "--run-dir", str(tmp_path / "run"), "--epochs", "1", "--quiet", *TINY]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "No space left on device" in err[0]
+
+
+@pytest.mark.parametrize(
+    "field",
+    ["config = 5", "history rows missing keys", "replay cursor 1e9", "levels = None", "state = list"],
+)
+def test_a_well_formed_checkpoint_with_wrong_fields_is_one_line(tmp_path, capsys, field):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 0
+    latest = run / "checkpoints" / "latest.pt"
+    state = checkpoint.load(latest)
+    if field == "config = 5":
+        state["config"] = 5
+    elif field == "history rows missing keys":
+        state["history"] = [{"epoch": 1}]
+    elif field == "replay cursor 1e9":
+        state["levels"][0]["buffer"]["cursor"] = 10**9
+    elif field == "levels = None":
+        state["levels"] = None
+    else:
+        state = [1, 2, 3]
+    torch.save(state, latest)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--epochs", "2", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "checkpoint" in err[0] and "Traceback" not in err[0]

@@ -107,7 +107,9 @@ class ReplayBuffer:
             raise ValueError(
                 f"replay capacity {state['capacity']} in the checkpoint, {self.capacity} configured"
             )
-        n = int(state["size"])
+        n, cursor = int(state["size"]), int(state["cursor"])
+        if not (0 <= n <= self.capacity and 0 <= cursor < self.capacity):
+            raise ValueError(f"replay size {n} or cursor {cursor} outside a capacity of {self.capacity}")
         for name in _FIELDS:
             array = getattr(self, name)
             saved = state[name].numpy()
@@ -119,7 +121,7 @@ class ReplayBuffer:
             else:
                 array[:n] = saved
         self.size = n
-        self.cursor = int(state["cursor"])
+        self.cursor = cursor
 
 
 _FIELDS = ("state", "action", "reward", "next_state", "goal", "done")

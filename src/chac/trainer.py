@@ -482,11 +482,12 @@ class Trainer:
             trainer._lock = lock
             return trainer
         state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST)
+        _check_state_types(state, run_dir)
         check_compatible(state, config, run_dir)
         trainer = cls(config)
         try:
             trainer.load_state_dict(state, adopt_replays=True)  # the state is dropped right after
-        except (KeyError, ValueError, RuntimeError) as e:
+        except (KeyError, ValueError, RuntimeError, TypeError, AttributeError, IndexError) as e:
             reason = str(e).splitlines()[0][:160]
             raise checkpoint.CheckpointError(
                 f"checkpoint in {run_dir} does not fit its config ({reason})"
@@ -719,6 +720,23 @@ def load_run_config(run_dir: str | Path) -> TrainConfig:
     config = dataclasses.replace(TrainConfig(), **values)
     config.validate()
     return config
+
+
+def _check_state_types(state: Any, run_dir: Path) -> None:
+    """One line for a checkpoint that loads but whose fields are not what chac writes."""
+    problem = None
+    if not isinstance(state, dict):
+        problem = "it is not a dictionary"
+    elif not isinstance(state.get("config"), dict):
+        problem = "its config is not a table"
+    elif not isinstance(state.get("history"), list) or not all(
+        isinstance(row, dict) and {"epoch", "test/success"} <= set(row) for row in state["history"]
+    ):
+        problem = "its history rows are malformed"
+    elif not isinstance(state.get("levels"), list):
+        problem = "its levels are not a list"
+    if problem:
+        raise checkpoint.CheckpointError(f"checkpoint in {run_dir} is not a chac checkpoint ({problem})")
 
 
 def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) -> None:
