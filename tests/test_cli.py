@@ -349,3 +349,21 @@ def test_a_malformed_env_id_is_one_line(capsys, env):
     assert main(["train", "--env", env, *TINY]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "MODULE:NAME" in err[0]
+
+
+def test_a_ctrl_c_while_the_command_starts_is_one_line(tmp_path):
+    # A Ctrl-C during the slow imports of chac.cli (torch): simulated by an import hook that
+    # raises KeyboardInterrupt when chac.cli is imported, as the signal would.
+    code = (
+        "import sys\n"
+        "class Interrupt:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'chac.cli':\n"
+        "            raise KeyboardInterrupt\n"
+        "sys.meta_path.insert(0, Interrupt())\n"
+        "from chac._entry import run\n"
+        "run()\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 130
+    assert result.stderr.strip() == "chac: interrupted while starting"
