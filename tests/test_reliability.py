@@ -196,6 +196,20 @@ def test_resume_with_a_changed_config_names_the_difference(tmp_path):
     assert result.returncode == 2 and "hidden" in result.stderr, result.stderr
 
 
+@pytest.mark.parametrize(("edit", "key"), [("seed = 0", "seed"), ("batch_size = 16", "batch_size")])
+def test_resume_refuses_a_hand_edited_seed_or_batch_size(tmp_path, capsys, edit, key):
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 0
+    config = run / "config.toml"
+    text = config.read_text()
+    assert edit in text
+    config.write_text(text.replace(edit, edit.split("=")[0] + "= 7"))
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--epochs", "2", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"made with {key} = " in err[0] and "config.toml has 7" in err[0]
+
+
 def _train_proc(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "chac.cli", "train", *args],

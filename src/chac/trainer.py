@@ -739,27 +739,29 @@ def _check_state_types(state: Any, run_dir: Path) -> None:
         raise checkpoint.CheckpointError(f"checkpoint in {run_dir} is not a chac checkpoint ({problem})")
 
 
+RESUME_MAY_CHANGE = frozenset(
+    {"epochs", "quiet", "threads", "update_threads", "device", "run_dir", "runs_dir"}
+)
+"""Options in which a run's config.toml may differ from its checkpoint (how far and how it runs)."""
+
+
 def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) -> None:
-    """One line naming the first setting in which a checkpoint differs from the run's config."""
+    """One line naming every setting in which the checkpoint differs from the run's config.toml
+    (a hand-edited seed or batch size would otherwise be resumed without a word)."""
     saved = state.get("config", {})
-    for key in (
-        "env",
-        "levels",
-        "time_scales",
-        "hidden",
-        "forward_model_hidden",
-        "eta",
-        "curiosity_norm",
-        "curiosity_window",
-        "buffer_episodes",
-        "buffer_cap",
-    ):
-        mine = config.to_dict()[key]
-        if key in saved and saved[key] != mine:
-            raise checkpoint.CheckpointError(
-                f"checkpoint in {run_dir} was made with {key} = {saved[key]!r}, "
-                f"but the run's config has {mine!r}"
-            )
+    mine = config.to_dict()
+    differ = [
+        key
+        for key, value in mine.items()
+        if key not in RESUME_MAY_CHANGE and key in saved and saved[key] != value
+    ]
+    if differ:
+        first = differ[0]
+        more = f" (and {', '.join(differ[1:])})" if len(differ) > 1 else ""
+        raise checkpoint.CheckpointError(
+            f"checkpoint in {run_dir} was made with {first} = {saved[first]!r}, "
+            f"but the run's config.toml has {mine[first]!r}{more}"
+        )
 
 
 class MetricsWriter:
