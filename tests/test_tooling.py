@@ -169,9 +169,17 @@ def test_eval_writes_a_video(tmp_path):
     assert (220, 40, 40) in colours and (40, 110, 220) in colours  # goal and level-0 subgoal
 
 
-def test_progress_bar_falls_back_when_not_a_terminal():
-    with progress_bar(5, "x") as bar:
+def test_progress_bar_falls_back_to_lines_when_not_a_terminal(monkeypatch, capsys):
+    import chac.trainer
+
+    with progress_bar(5, "x", quiet=True) as bar:
         assert type(bar).__name__ == "_NoBar"
+    with progress_bar(5, "epoch 3") as bar:
+        assert type(bar).__name__ == "_ProgressLines"
+        bar.update()  # within 30 s of the start: no line
+        monkeypatch.setattr(chac.trainer, "PROGRESS_EVERY", 0.0)
+        bar.update()
+    assert capsys.readouterr().out.splitlines() == ["epoch 3: 2/5 training episodes, 0 s"]
 
 
 # --- plot and report ---------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,6 +85,13 @@ def evaluate(
             record()
         result = hierarchy.run_episode(env, obs, train=False, on_step=record if video else None)
         successes.append(result.success)
+        if video:  # rendering is slow (minutes per Ant episode in software): show it moving
+            print(
+                f"episode {j + 1}/{episodes}: {'reached' if result.success else 'missed'} the goal "
+                f"in {result.steps} steps, {len(frames)} frames so far",
+                file=sys.stderr,
+                flush=True,
+            )
     env.close()
 
     written = None
