@@ -184,7 +184,9 @@ def test_workers_do_not_outlive_a_killed_sweep(tmp_path):
     while _group_alive(proc.pid) and time.time() < deadline:
         time.sleep(0.2)
     assert _group_alive(proc.pid) == []
-    assert len([d for d in sweep_dir.iterdir() if d.is_dir()]) == 2
+    dirs = [d for d in sweep_dir.iterdir() if d.is_dir()]
+    logs = {d.name: (d / "train.log").read_text()[-300:] if (d / "train.log").exists() else "" for d in dirs}
+    assert len(dirs) == 2, (proc.stderr.read() if proc.stderr else "", logs)
 
 
 def test_a_rerun_with_changed_options_is_refused_and_more_epochs_extend(tmp_path):

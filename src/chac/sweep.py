@@ -151,7 +151,9 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
     )
     run_dir = Path(config.run_dir)
     orphaned = _PARENT is not None and os.getppid() != _PARENT
-    if orphaned or (_STOP is not None and _STOP.is_set()):  # queued before the stop: never starts
+    if orphaned or _STOPPED.is_set() or (_STOP is not None and _STOP.is_set()):
+        # Queued before the stop (or the sweep's death, whose signal can come before the kernel
+        # has re-parented this worker): it never starts.
         return {"run_dir": str(run_dir), "status": "not started", "test_success": float("nan")}
     state = status(config)
     if state == "finished":
@@ -172,6 +174,7 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
             trainer = Trainer.resume(run_dir, epochs=config.epochs) if resuming else Trainer(config)
             history = trainer.train()
         except TrainingInterrupted as e:
+            _STOPPED.set()  # a worker is only ever interrupted when the sweep stops
             print(f"interrupted: {e}", flush=True)
             return {"run_dir": str(run_dir), "status": "stopped", "test_success": float("nan")}
         finally:
@@ -186,6 +189,14 @@ def run_one(config_values: dict[str, Any]) -> dict[str, Any]:
 
 _TRAINING = threading.Event()
 """In a worker: set while a run trains (an orphaned worker waits for its checkpoint, then ends)."""
+_STOPPED = threading.Event()
+"""In a worker: set by a SIGINT/SIGTERM between runs, or once a run was interrupted."""
+
+
+def _mark_stopped(signum: int, frame: Any) -> None:
+    _STOPPED.set()
+
+
 _PARENT: int | None = None
 """In a worker: the sweep's process id."""
 _STOP: Any = None
@@ -203,13 +214,13 @@ def _watch_parent(parent: int, stop: Any) -> None:
             libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):
             pass
-    # Between runs a worker ignores SIGINT/SIGTERM (a worker dying there would break the pool and
-    # take the running ones with it); the trainer catches both while it trains. The sweep stops
-    # the runs with SIGTERM, sent again every second until they have stopped.
+    # Between runs a SIGINT/SIGTERM only marks the worker as stopping (a worker dying there would
+    # break the pool and take the running ones with it); the trainer catches both while it trains.
+    # The sweep stops the runs with SIGTERM, sent again every second until they have stopped.
     global _STOP, _PARENT
     _STOP, _PARENT = stop, parent
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
+        signal.signal(sig, _mark_stopped)
     if os.getppid() != parent:  # the parent died before the death signal was armed
         os._exit(1)
 
