@@ -215,6 +215,18 @@ class TrainConfig:
 MAX_THREADS = 1024
 """The most torch or update threads a run may ask for."""
 
+MAY_DIFFER = frozenset({"epochs", "quiet", "threads", "update_threads", "device", "run_dir", "runs_dir"})
+"""Options in which a continued run may differ from how it was started: how far and how it runs,
+not what it computes (a resume, or a sweep re-run that extends its runs)."""
+
+
+def differences(saved: dict[str, Any], config: TrainConfig) -> list[str]:
+    """The options, MAY_DIFFER aside, in which a saved configuration (a checkpoint's, or a run's
+    config.toml) differs from ``config``; options the saved one lacks are not compared."""
+    mine = config.to_dict()
+    return [k for k, v in mine.items() if k not in MAY_DIFFER and k in saved and _plain(saved[k]) != v]
+
+
 SEED_LIMIT = 2**32
 """Seeds lie in [0, 2**32): what torch, numpy and the environments all accept."""
 

@@ -41,16 +41,14 @@ class Normaliser(ABC):
 
     name: ClassVar[str]
     """The value of ``--curiosity-norm`` that selects this normaliser."""
-    clip: ClassVar[bool] = True
-    """Whether r_c is clipped to [-1, 0]."""
-
-    @abstractmethod
-    def range(self) -> tuple[float, float]:
-        """The (err_min, err_max) errors are normalised by now."""
 
     @abstractmethod
     def update(self, errors: torch.Tensor) -> None:
-        """Fold a batch of raw errors into the range."""
+        """Fold a batch of raw errors into the normaliser's state."""
+
+    @abstractmethod
+    def normalise(self, errors: torch.Tensor) -> torch.Tensor:
+        """r_c of each error."""
 
     @abstractmethod
     def state_dict(self) -> dict[str, Any]:
@@ -59,6 +57,22 @@ class Normaliser(ABC):
     @abstractmethod
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` returned."""
+
+    def __call__(self, errors: torch.Tensor) -> torch.Tensor:
+        """Update with this batch, then normalise it (the order CHAC uses)."""
+        self.update(errors)
+        return self.normalise(errors)
+
+
+class MinMaxNormaliser(Normaliser):
+    """r_c = (err - err_min) / (err_max - err_min) - 1 over a range each subclass keeps."""
+
+    clip: ClassVar[bool] = True
+    """Whether r_c is clipped to [-1, 0]."""
+
+    @abstractmethod
+    def range(self) -> tuple[float, float]:
+        """The (err_min, err_max) errors are normalised by now."""
 
     def normalise(self, errors: torch.Tensor) -> torch.Tensor:
         """r_c of each error; all -1 while the range has no spread."""
@@ -69,18 +83,13 @@ class Normaliser(ABC):
         r_c = (errors - err_min) / spread - 1.0
         return r_c.clamp(-1.0, 0.0) if self.clip else r_c
 
-    def __call__(self, errors: torch.Tensor) -> torch.Tensor:
-        """Update the range with this batch, then normalise it (the order CHAC uses)."""
-        self.update(errors)
-        return self.normalise(errors)
-
 
 def _batch_range(errors: torch.Tensor) -> tuple[float, float]:
     low, high = torch.aminmax(errors)
     return float(low), float(high)
 
 
-class HistoryNormaliser(Normaliser):
+class HistoryNormaliser(MinMaxNormaliser):
     """The paper's: the min/max of every error seen so far, never frozen; r_c clipped to [-1, 0].
 
     In practice the untrained model's first errors set a maximum that later errors never approach,
@@ -149,7 +158,7 @@ class FrozenNormaliser(HistoryNormaliser):
         self.seen = int(state["seen"])
 
 
-class WindowNormaliser(Normaliser):
+class WindowNormaliser(MinMaxNormaliser):
     """chac's (not the paper's): the min/max over the last ``window`` batches, this one included.
 
     Clipped to [-1, 0] (with the current batch inside the window, clipping never bites in
@@ -190,9 +199,6 @@ class RankNormaliser(Normaliser):
     """
 
     name = "rank"
-
-    def range(self) -> tuple[float, float]:
-        return -1.0, 0.0  # r_c's range, for the interface: ranks have no error range
 
     def update(self, errors: torch.Tensor) -> None:
         pass

@@ -24,7 +24,7 @@ from typing import Any
 from tqdm import tqdm
 
 from chac import checkpoint
-from chac.config import ConfigError, TrainConfig, check_seed, load_config_file, resolve
+from chac.config import ConfigError, TrainConfig, check_seed, differences, load_config_file, resolve
 from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
 from chac.run_lock import RunLock
@@ -96,10 +96,6 @@ def plan(
     return configs
 
 
-MAY_DIFFER = frozenset({"epochs", "quiet", "threads", "update_threads", "run_dir", "runs_dir", "device"})
-"""Options a re-run of a sweep may change for runs it already holds (more epochs extend them)."""
-
-
 def changed_options(config: TrainConfig) -> list[str]:
     """The options in which a run already in the sweep directory differs from the planned one."""
     path = Path(config.run_dir) / "config.toml"
@@ -109,16 +105,7 @@ def changed_options(config: TrainConfig) -> list[str]:
         saved = load_config_file(path)
     except ConfigError:
         return []  # unreadable: the run is started again or refused by the trainer
-    planned = config.to_dict()
-    differ = []
-    for name, value in planned.items():
-        if name in MAY_DIFFER:
-            continue
-        old = saved.get(name, getattr(TrainConfig, name, value))
-        old = list(old) if isinstance(old, tuple) else old
-        if old != value:
-            differ.append(name)
-    return differ
+    return differences(saved, config)
 
 
 def check_unchanged(configs: list[TrainConfig]) -> None:

@@ -35,7 +35,7 @@ import torch
 from tqdm import tqdm
 
 from chac import __version__, checkpoint, resources
-from chac.config import ConfigError, TrainConfig, load_config_file
+from chac.config import ConfigError, TrainConfig, differences, load_config_file
 from chac.envs import hac_env_of, make_hac_env
 from chac.envs.base import HACSpec
 from chac.errors import NonFiniteError, RunFault, TrainingInterrupted
@@ -739,22 +739,12 @@ def _check_state_types(state: Any, run_dir: Path) -> None:
         raise checkpoint.CheckpointError(f"checkpoint in {run_dir} is not a chac checkpoint ({problem})")
 
 
-RESUME_MAY_CHANGE = frozenset(
-    {"epochs", "quiet", "threads", "update_threads", "device", "run_dir", "runs_dir"}
-)
-"""Options in which a run's config.toml may differ from its checkpoint (how far and how it runs)."""
-
-
 def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) -> None:
     """One line naming every setting in which the checkpoint differs from the run's config.toml
     (a hand-edited seed or batch size would otherwise be resumed without a word)."""
     saved = state.get("config", {})
     mine = config.to_dict()
-    differ = [
-        key
-        for key, value in mine.items()
-        if key not in RESUME_MAY_CHANGE and key in saved and saved[key] != value
-    ]
+    differ = differences(saved, config)
     if differ:
         first = differ[0]
         more = f" (and {', '.join(differ[1:])})" if len(differ) > 1 else ""
