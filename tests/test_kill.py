@@ -101,3 +101,42 @@ def test_the_same_command_starts_a_run_killed_before_its_first_checkpoint_again(
     assert rows(run) == rows(reference)
     # Once it has a checkpoint, the same command is refused again (nothing is overwritten).
     assert main(["train", "--run-dir", str(run), *TINY]) == 2
+
+
+_PRINTING_UNDER_SIGNALS = r"""
+import os, sys, time
+from chac.trainer import Trainer
+log = open(sys.argv[1], "a", encoding="utf-8", buffering=1)
+sys.stdout = sys.stderr = log  # as a sweep worker's train.log
+trainer = Trainer.__new__(Trainer)  # only the stop handler is exercised
+trainer._stop_requested = False
+with trainer._graceful_stop():
+    os.write(1, b"ready\n")
+    deadline = time.time() + 20
+    while time.time() < deadline:
+        print("x" * 4000)  # almost all the time is spent inside the stream's write
+        if trainer._stop_requested and time.time() > stop_seen + 1:
+            break
+        if not trainer._stop_requested:
+            stop_seen = time.time()
+os.write(1, b"stopped\n" if trainer._stop_requested else b"never stopped\n")
+"""
+
+
+def test_the_stop_handler_survives_signals_during_a_print(tmp_path):
+    """A SIGTERM (and the sweep's repeated ones) that lands inside a print to the same stream must not
+    raise "reentrant call inside BufferedWriter" (it did in CI: the handler printed)."""
+    script = tmp_path / "printing.py"
+    script.write_text(_PRINTING_UNDER_SIGNALS)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(tmp_path / "train.log")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+    assert proc.stdout.readline() == b"ready\n"
+    for _ in range(20):  # as the sweep does, but faster
+        proc.send_signal(signal.SIGTERM)
+        time.sleep(0.02)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err.decode()
+    assert out == b"stopped\n"
+    assert "chac: stopping after this episode" in (tmp_path / "train.log").read_text()

@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 from chac import checkpoint
 from chac.config import ConfigError, TrainConfig, check_seed, differences, load_config_file, resolve
-from chac.errors import SweepInterrupted, TrainingInterrupted
+from chac.errors import SweepInterrupted, TrainingInterrupted, print_in_signal_handler
 from chac.results import read_finished
 from chac.run_lock import RunLock
 from chac.trainer import Trainer
@@ -247,7 +247,7 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
 
     def request_stop(signum: int, frame: Any) -> None:
         if not stopping.is_set():
-            print("chac sweep: stopping: the running runs checkpoint at their next episode", file=sys.stderr)
+            print_in_signal_handler("chac sweep: stopping: the running runs checkpoint at their next episode")
         stopping.set()
         stop_event.set()
         for future in futures:

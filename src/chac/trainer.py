@@ -38,7 +38,7 @@ from chac import __version__, checkpoint, resources
 from chac.config import ConfigError, TrainConfig, differences, load_config_file
 from chac.envs import hac_env_of, make_hac_env
 from chac.envs.base import HACSpec
-from chac.errors import NonFiniteError, RunFault, TrainingInterrupted
+from chac.errors import NonFiniteError, RunFault, TrainingInterrupted, print_in_signal_handler
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level, LevelSettings
 from chac.replay_buffer import buffer_capacity
@@ -584,13 +584,13 @@ class Trainer:
             return
 
         def request_stop(signum: int, frame: Any) -> None:
-            if self._stop_requested and signum == signal.SIGINT:
-                raise KeyboardInterrupt
+            if self._stop_requested:
+                if signum == signal.SIGINT:
+                    raise KeyboardInterrupt
+                return  # a repeated SIGTERM (a sweep sends one every second until the run stops)
             self._stop_requested = True
-            print(
-                "chac: stopping after this episode to save a checkpoint (Ctrl-C again to abort without it)",
-                file=sys.stderr,
-                flush=True,
+            print_in_signal_handler(
+                "chac: stopping after this episode to save a checkpoint (Ctrl-C again to abort without it)"
             )
 
         previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
