@@ -3,10 +3,9 @@
 - :func:`physics_floor`: a bare ``mj_step`` loop on the env's own model doing a given number of
   physics steps (``substeps`` per action, controls drawn beforehand), nothing else.
 - :func:`update_floor`: the same gradient updates as a level of chac (critic, actor and, with
-  curiosity, forward model; the same shapes, batch and Adam settings) written as the plainest tight
-  PyTorch loop over a pre-filled buffer: no replay class, no statistics, no checks. Its forward
-  model's prediction serves both the curiosity and the model's loss, as in chac, so the floor does
-  no work chac skips.
+  curiosity, forward model; the same shapes, batch and Adam settings), run on the update's reference
+  path: stock PyTorch modules and ``torch.optim.Adam``, as autograd runs any network, over a
+  pre-filled replay.
 
 Also :func:`machine`, the facts printed with every benchmark line, :func:`updating_trainer` and
 :func:`warm_up`.
@@ -21,7 +20,6 @@ import time
 import mujoco
 import numpy as np
 import torch
-from torch import nn
 
 
 def machine() -> dict[str, object]:
@@ -89,14 +87,6 @@ def physics_floor(env, episode_lengths: list[int], seed: int = 0) -> float:
     return elapsed
 
 
-def _mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for width in hidden:
-        layers += [nn.Linear(in_dim, width), nn.ReLU()]
-        in_dim = width
-    return nn.Sequential(*layers, nn.Linear(in_dim, out_dim))
-
-
 def update_floor(
     state_dim: int,
     goal_dim: int,
@@ -112,54 +102,26 @@ def update_floor(
     capacity: int = 20_000,
     seed: int = 0,
 ) -> float:
-    """Seconds ``n_updates`` plain DDPG(+forward model) updates of one level take in a tight loop."""
-    gen = torch.Generator().manual_seed(seed)
-    actor = _mlp(state_dim + goal_dim, hidden, action_dim)
-    critic = _mlp(state_dim + goal_dim + action_dim, hidden, 1)
-    actor_optim = torch.optim.Adam(actor.parameters(), lr=1e-3)
-    critic_optim = torch.optim.Adam(critic.parameters(), lr=1e-3)
-    if curious:
-        model = _mlp(state_dim + action_dim, forward_model_hidden, state_dim)
-        model_optim = torch.optim.Adam(model.parameters(), lr=1e-3)
-    states = torch.randn(capacity, state_dim, generator=gen)
-    actions = torch.rand(capacity, action_dim, generator=gen) * 2 - 1
-    rewards = -torch.randint(0, 2, (capacity,), generator=gen).float()
-    next_states = states + 0.1 * torch.randn(capacity, state_dim, generator=gen)
-    goals = torch.randn(capacity, goal_dim, generator=gen)
-    dones = (rewards == 0).float()
-    err_min, err_max = float("inf"), float("-inf")
+    """Seconds ``n_updates`` updates of one level take on its reference path: chac's own update
+    (``Level.learn_from_batch``) with stock ``nn.Linear``/``nn.ReLU`` modules, one autograd node
+    per layer, and ``torch.optim.Adam`` (:meth:`chac.level.Level.use_reference_path`), on a replay
+    filled with random transitions. Needs a chac version that has the reference path."""
+    from chac.level import Level, LevelSettings
 
-    def pi(s: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(actor(torch.cat([s, g], -1)))
-
-    def q(s: torch.Tensor, g: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        return torch.sigmoid(critic(torch.cat([s, g, a], -1)).squeeze(-1) - 6.0) * -horizon
-
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    settings = LevelSettings(
+        horizon=horizon, buffer_capacity=capacity, eta=eta if curious else 1.0, gamma=gamma,
+        hidden=hidden, forward_model_hidden=forward_model_hidden,
+    )
+    level = Level(0, state_dim, goal_dim, np.zeros(action_dim), np.ones(action_dim), settings,
+                  torch.device("cpu"), rng)
+    for _ in range(capacity):
+        reward = float(rng.random() < 0.5) - 1.0
+        state = rng.normal(size=state_dim)
+        level.buffer.add(state, rng.uniform(-1, 1, action_dim), reward,
+                         state + 0.1 * rng.normal(size=state_dim), rng.normal(size=goal_dim), reward == 0.0)
+    level.use_reference_path()
     start = time.perf_counter()
-    for _ in range(n_updates):
-        idx = torch.randint(0, capacity, (batch_size,), generator=gen)
-        s, a, r, s2, g, d = states[idx], actions[idx], rewards[idx], next_states[idx], goals[idx], dones[idx]
-        if curious:
-            predicted = model(torch.cat([s, a], -1))
-            err = ((s2 - predicted.detach()) ** 2).mean(-1) / 2
-            err_min, err_max = min(err_min, float(err.min())), max(err_max, float(err.max()))
-            r_c = ((err - err_min) / (err_max - err_min + 1e-12) - 1).clamp(-1, 0)
-            r = eta * r + (1 - eta) * r_c
-        with torch.no_grad():
-            target = (r + gamma * q(s2, g, pi(s2, g)) * (1 - d)).clamp(-horizon, 0)
-        critic_loss = ((q(s, g, a) - target) ** 2).mean()
-        critic_optim.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        critic_optim.step()
-        critic.requires_grad_(False)
-        actor_loss = -q(s, g, pi(s, g)).mean()
-        actor_optim.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        actor_optim.step()
-        critic.requires_grad_(True)
-        if curious:
-            model_loss = ((predicted - s2) ** 2).mean()
-            model_optim.zero_grad(set_to_none=True)
-            model_loss.backward()
-            model_optim.step()
+    level.update(n_updates, batch_size)
     return time.perf_counter() - start

@@ -4,11 +4,12 @@ A level-0 learner with the shapes of ``chac/AntFourRooms-v0`` (state 29, goal 5,
 and critic 3x64, forward model 3x256, batch 1024) on a replay filled with random transitions.
 ``Level.update`` is timed in rounds of 40 updates (the schedule's updates per episode), with eta 1
 (HAC: critic and actor) and eta 0.5 (CHAC: also the forward model), alternating with
-:func:`floors.update_floor`, the same updates as autograd's tight loop. ``matmul_ms`` is the cost
-of the update's matrix products alone: torch.profiler records the shape of every ``mm``/``addmm``
-of one update, which are then replayed on random tensors (the arithmetic no implementation of
-these networks at this batch avoids). Uses only the ``Level`` API every chac version has, so
-``PYTHONPATH=/tmp/before/src`` times an older checkout. Prints one JSON line: per eta the median
+:func:`floors.update_floor`, the same updates on the reference path (stock modules, torch
+Adam). ``matmul_ms`` is the cost of the update's matrix products alone: torch.profiler records
+the shape of every ``mm``/``addmm`` of one update, which are then replayed on random tensors (the
+arithmetic no implementation of these networks at this batch avoids). Uses only the ``Level`` API
+every chac version has, so ``PYTHONPATH=/tmp/before/src`` times an older checkout (without a floor
+when it has no reference path). Prints one JSON line: per eta the median
 ms per update of chac, of the floor and of the matrix products, and chac / floor.
 
 Usage: ``python benchmarks/update_cost.py [--rounds 5]``
@@ -80,7 +81,12 @@ def main() -> None:
             start = time.perf_counter()
             level.update(UPDATES, BATCH)
             ours.append((time.perf_counter() - start) / UPDATES * 1e3)
-            seconds = update_floor(STATE, GOAL, ACTION, UPDATES, curious=eta < 1.0, horizon=HORIZON, eta=eta)
+            try:
+                seconds = update_floor(
+                    STATE, GOAL, ACTION, UPDATES, curious=eta < 1.0, horizon=HORIZON, eta=eta
+                )
+            except AttributeError:  # a chac version without the reference path
+                seconds = float("nan")
             floor.append(seconds / UPDATES * 1e3)
         key = f"eta_{eta:g}"
         out[key] = {

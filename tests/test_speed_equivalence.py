@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from chac import losses
 from chac.config import TrainConfig
 from chac.level import Level, LevelSettings
-from chac.networks import Actor, Linears, mlp
+from chac.networks import Actor, LinearStack, linear_layers, mlp
 from chac.optim import FlatAdam
 from chac.sweep import plan
 from chac.trainer import Trainer, update_workers
@@ -30,24 +29,39 @@ def test_actor_act_is_bitwise_forward():
         np.testing.assert_array_equal(fast, plain.numpy().astype(np.float64))
 
 
-def test_linears_are_autograds_forward_and_backward():
+@pytest.mark.parametrize("needs", ["weights", "input", "both"])
+def test_linear_stack_is_autograds_forward_and_backward(needs):
     torch.manual_seed(0)
     net = mlp(5, (16, 8), 3)
-    x = torch.randn(32, 5, requires_grad=True)
+    x = torch.randn(32, 5, requires_grad=needs != "weights")
+    net.requires_grad_(needs != "input")
     grad_out = torch.randn(32, 3)
     out = net(x)
     out.backward(grad_out)
-    expected = [p.grad.clone() for p in net.parameters()]
-    for p in net.parameters():
-        p.grad = torch.full_like(p, float("nan"))  # backward must overwrite every element
-    linears = Linears(net)
-    with torch.no_grad():
-        ours, inputs = linears.forward(x.detach())
-        grad_x = linears.backward(grad_out, inputs, input_grad=True)
-        assert linears.backward(grad_out, inputs) is None
-    assert torch.equal(ours, out.detach()) and torch.equal(grad_x, x.grad)
+    expected = [None if p.grad is None else p.grad.clone() for p in net.parameters()]
+    expected_x = x.grad
+    x.grad = None
+    net.zero_grad()
+    params = [t for layer in linear_layers(net) for t in (layer.weight, layer.bias)]
+    ours = LinearStack.apply(x, *params)
+    ours.backward(grad_out)
+    assert torch.equal(ours, out)
+    assert (x.grad is None) == (expected_x is None)
+    assert x.grad is None or torch.equal(x.grad, expected_x)
     for p, g in zip(net.parameters(), expected, strict=True):
-        assert torch.equal(p.grad, g)
+        assert (p.grad is None) == (g is None) and (g is None or torch.equal(p.grad, g))
+
+
+def test_networks_that_are_not_an_mlp_run_as_plain_modules():
+    actor = Actor(4, 2, torch.zeros(2), torch.ones(2))
+    actor._build(torch.nn.Sequential(torch.nn.Linear(6, 8), torch.nn.LayerNorm(8), torch.nn.Linear(8, 2)))
+    assert actor.layers is None and not actor.fused
+    state, goal = np.ones(4), np.zeros(2)
+    with torch.no_grad():
+        expected = actor(torch.ones(4), torch.zeros(2)).numpy().astype(np.float64)
+    np.testing.assert_array_equal(actor.act(state, goal), expected)
+    with pytest.raises(ValueError, match="Linear/ReLU"):
+        linear_layers(torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Tanh(), torch.nn.Linear(4, 2)))
 
 
 def _filled_level(eta: float, seed: int = 0, action_l2: float = 0.0) -> Level:
@@ -65,52 +79,6 @@ def _filled_level(eta: float, seed: int = 0, action_l2: float = 0.0) -> Level:
     return level
 
 
-def _plain_update(level: Level, n_updates: int, batch_size: int) -> None:
-    """The textbook loop chac ran before the speed work: sample, a separate no-grad forward-model
-    prediction for the curiosity, then critic, actor and forward model, each by autograd's
-    ``backward`` and ``torch.optim.Adam`` over the network's parameters."""
-    s = level.settings
-    optims = {
-        name: torch.optim.Adam(net.parameters(), lr=lr)
-        for name, net, lr in (
-            ("actor", level.actor, s.actor_lr),
-            ("critic", level.critic, s.critic_lr),
-            ("forward_model", level.forward_model, s.forward_model_lr),
-        )
-        if net is not None
-    }
-
-    def step(name: str, loss: torch.Tensor) -> None:
-        optims[name].zero_grad(set_to_none=True)
-        loss.backward()
-        optims[name].step()
-
-    for _ in range(n_updates):
-        b = level.buffer.sample(batch_size, level.rng)
-        state, action, reward, next_state, goal, done = (
-            torch.from_numpy(x) for x in (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
-        )
-        if level.curious:
-            with torch.no_grad():
-                err = level.forward_model.prediction_error(state, action, next_state)
-            reward = s.eta * reward + (1 - s.eta) * level.normaliser(err)
-        with torch.no_grad():
-            next_q = level.critic(next_state, goal, level.actor(next_state, goal))
-            target = losses.critic_target(reward, next_q, done, s.gamma, s.horizon)
-        step("critic", losses.critic_loss(level.critic(state, goal, action), target))
-        level.critic.requires_grad_(False)
-        policy_action = level.actor(state, goal)
-        actor_loss = losses.actor_loss(level.critic(state, goal, policy_action))
-        if s.action_l2 > 0.0:
-            actor_loss = actor_loss + s.action_l2 * losses.action_penalty(
-                policy_action, level.actor.offset, level.actor.half_range
-            )
-        step("actor", actor_loss)
-        level.critic.requires_grad_(True)
-        if level.curious:
-            step("forward_model", losses.forward_model_loss(level.forward_model(state, action), next_state))
-
-
 def _weights(level: Level) -> list[torch.Tensor]:
     nets = [level.actor, level.critic] + ([level.forward_model] if level.forward_model else [])
     return [p.detach().clone() for net in nets for p in net.parameters()]
@@ -120,10 +88,17 @@ def _weights(level: Level) -> list[torch.Tensor]:
     ("eta", "action_l2", "batch_size"), [(0.5, 0.0, 64), (1.0, 0.0, 64), (1.0, 0.0, 50), (0.5, 1.0, 50)]
 )
 def test_level_update_is_bitwise_the_plain_loop(eta, action_l2, batch_size):
+    """The fast path (LinearStack, FlatAdam) against stock modules and torch.optim.Adam, through a
+    checkpoint-free warm start: 6 updates each way, then the reference takes over the same level."""
     fast, plain = _filled_level(eta, action_l2=action_l2), _filled_level(eta, action_l2=action_l2)
+    plain.update(6, batch_size)
+    plain.use_reference_path()  # carries Adam's moments over
+    assert not plain.actor.fused and isinstance(plain.actor_optim, torch.optim.Adam)
     stats = fast.update(12, batch_size)
-    _plain_update(plain, 12, batch_size)
+    plain_stats = plain.update(6, batch_size)
     samples = stats.pop("curiosity_samples", torch.zeros(1))
+    plain_stats.pop("curiosity_samples", None)
+    assert plain_stats.keys() == stats.keys()
     assert all(np.isfinite(v) for v in stats.values()) and bool(torch.isfinite(samples).all())
     for a, b in zip(_weights(fast), _weights(plain), strict=True):
         assert torch.equal(a, b)
@@ -296,12 +271,3 @@ def test_broken_views_are_an_error_not_a_silent_loss():
     level.actor.zero_grad()  # sets every p.grad to None: the flat gradient would go stale
     with pytest.raises(RuntimeError, match="no longer a view"):
         level.update(2, 32)
-    linears = Linears(mlp(3, (4,), 2))
-    with torch.no_grad():
-        out, inputs = linears.forward(torch.randn(5, 3))
-        with pytest.raises(RuntimeError, match="None"):
-            linears.backward(torch.ones_like(out), inputs)
-        with pytest.raises(ValueError, match="computes nothing"):
-            linears.backward(torch.ones_like(out), inputs, weights=False)
-    with pytest.raises(ValueError, match="Linear/ReLU"):
-        Linears(torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Tanh(), torch.nn.Linear(4, 2)))

@@ -48,6 +48,17 @@ class LevelSettings:
     """Update batches the ``window`` normaliser takes its range over."""
 
 
+Optimiser = FlatAdam | torch.optim.Optimizer
+"""What a level steps its networks with (FlatAdam, or torch.optim.Adam on the reference path)."""
+
+
+def _step(optim: Optimiser, loss: torch.Tensor) -> None:
+    """One optimiser step down ``loss``."""
+    optim.zero_grad()
+    loss.backward()
+    optim.step()
+
+
 class Level:
     """A goal-conditioned DDPG learner whose actions are primitive actions (level 0) or subgoals."""
 
@@ -78,15 +89,15 @@ class Level:
         self.critic = Critic(state_dim, goal_dim, action_dim, settings.horizon, settings.hidden)
         self.critic.to(device)
         # After .to(device): FlatAdam makes the parameters views of one vector per network.
-        self.actor_optim = FlatAdam(self.actor, lr=settings.actor_lr)
-        self.critic_optim = FlatAdam(self.critic, lr=settings.critic_lr)
+        self.actor_optim: Optimiser = FlatAdam(self.actor, lr=settings.actor_lr)
+        self.critic_optim: Optimiser = FlatAdam(self.critic, lr=settings.critic_lr)
         # With eta = 1 curiosity has no weight, so plain HAC builds no forward model at all.
         self.curious = settings.eta < 1.0
         self.forward_model: ForwardModel | None = None
         if self.curious:
             self.forward_model = ForwardModel(state_dim, action_dim, settings.forward_model_hidden)
             self.forward_model.to(device)
-            self.forward_model_optim = FlatAdam(self.forward_model, lr=settings.forward_model_lr)
+            self.forward_model_optim: Optimiser = FlatAdam(self.forward_model, lr=settings.forward_model_lr)
         self.normaliser = make_normaliser(
             settings.curiosity_norm, settings.buffer_capacity, settings.curiosity_window
         )
@@ -126,10 +137,8 @@ class Level:
         return np.stack([self.buffer.sample_indices(batch_size, self.rng) for _ in range(n_updates)])
 
     def update(self, n_updates: int, batch_size: int, batches: np.ndarray | None = None) -> dict[str, Any]:
-        """``n_updates`` gradient steps (critic, actor, forward model) on uniform batches.
+        """``n_updates`` gradient steps (:meth:`learn_from_batch`) on uniform batches; their mean stats.
 
-        Curiosity is computed for each sampled batch from the forward model as it is before that
-        batch's update, folded into the min/max history, normalised and mixed with eta.
         ``batches`` are indices from :meth:`draw_batches` (drawn here when not given). Nothing else
         in an update may draw from the shared generator: that is what lets levels update side by side.
         """
@@ -137,73 +146,24 @@ class Level:
             batches = self.draw_batches(n_updates, batch_size)
         elif batches.shape != (n_updates, batch_size):
             raise ValueError(f"batches of shape {batches.shape}, expected {(n_updates, batch_size)}")
-        s = self.settings
         for optim in self._optims():
-            optim.check_views()
+            if isinstance(optim, FlatAdam):
+                optim.check_views()
         sums = torch.zeros(5, device=self.device)
-        no_curiosity = [torch.zeros((), device=self.device)] * 2  # HAC's forward-model and curiosity stats
         curiosity_min, curiosity_max = float("inf"), float("-inf")
         curiosity_samples: list[torch.Tensor] = []
-        # Gradients are written by the networks' own backward passes (chac.networks.Linears), so
-        # nothing here needs autograd's graph.
-        with torch.no_grad():
-            for idx in batches:
-                b = self.buffer.gather(idx)
-                state, action, reward, next_state, goal, done = (
-                    torch.from_numpy(x).to(self.device)
-                    for x in (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
-                )
-                if self.curious:
-                    assert self.forward_model is not None
-                    # The forward model is not changed by the critic's and actor's updates, so this
-                    # one prediction serves both the batch's curiosity and, later, the model's loss.
-                    predicted_next, fm_saved = self.forward_model.forward_for_grad(state, action)
-                    r_c = self.normaliser(surprise(predicted_next, next_state))
-                    reward = mix_rewards(reward, r_c, s.eta)
-                    curiosity_min = min(curiosity_min, float(r_c.min()))
-                    curiosity_max = max(curiosity_max, float(r_c.max()))
-                    # The batch is drawn uniformly, so its first entries are a uniform subsample:
-                    # enough for the epoch's spread of r_c (std, percentiles) at little cost.
-                    curiosity_samples.append(r_c[:CURIOSITY_SAMPLES_PER_BATCH])
-
-                # Critic: towards r + gamma * Q(s', pi(s')), with the networks as they are now.
-                next_q = self.critic(next_state, goal, self.actor(next_state, goal))
-                target = losses.critic_target(reward, next_q, done, s.gamma, s.horizon)
-                q, critic_saved = self.critic.forward_for_grad(state, goal, action)
-                critic_loss = losses.critic_loss(q, target)
-                self.critic.backward(losses.critic_loss_grad(q, target), critic_saved)
-                self.critic_optim.step()
-
-                # Actor: up the gradient of the updated critic; the critic's weights stay as they are.
-                policy_action, actor_saved = self.actor.forward_for_grad(state, goal)
-                q_of_policy, policy_q_saved = self.critic.forward_for_grad(state, goal, policy_action)
-                actor_loss = losses.actor_loss(q_of_policy)
-                grad_action = self.critic.backward(
-                    losses.actor_loss_grad(q_of_policy), policy_q_saved, weights=False
-                )
-                if s.action_l2 > 0.0:
-                    offset, half_range = self.actor.offset, self.actor.half_range
-                    actor_loss = actor_loss + s.action_l2 * losses.action_penalty(
-                        policy_action, offset, half_range
-                    )
-                    grad_action = grad_action + losses.action_penalty_grad(
-                        policy_action, offset, half_range, s.action_l2
-                    )
-                self.actor.backward(grad_action, actor_saved)
-                self.actor_optim.step()
-
-                stats = [q.mean(), critic_loss, actor_loss]
-                if self.curious:
-                    assert self.forward_model is not None
-                    fm_loss = losses.forward_model_loss(predicted_next, next_state)
-                    self.forward_model.backward(
-                        losses.forward_model_loss_grad(predicted_next, next_state), fm_saved
-                    )
-                    self.forward_model_optim.step()
-                    stats += [fm_loss, r_c.mean()]
-                else:
-                    stats += no_curiosity
-                sums += torch.stack(stats)
+        for idx in batches:
+            b = self.buffer.gather(idx)
+            batch = (b.state, b.action, b.reward, b.next_state, b.goal, b.done)
+            with torch.enable_grad():  # whatever the caller's mode: the steps need autograd
+                stats, r_c = self.learn_from_batch(*(torch.from_numpy(x).to(self.device) for x in batch))
+            sums += stats
+            if r_c is not None:
+                curiosity_min = min(curiosity_min, float(r_c.min()))
+                curiosity_max = max(curiosity_max, float(r_c.max()))
+                # The batch is drawn uniformly, so its first entries are a uniform subsample:
+                # enough for the epoch's spread of r_c (std, percentiles) at little cost.
+                curiosity_samples.append(r_c[:CURIOSITY_SAMPLES_PER_BATCH])
         if not bool(torch.isfinite(sums).all()):
             names = ["Q", "critic loss", "actor loss", "forward-model loss", "curiosity"]
             bad = [n for n, v in zip(names, sums.tolist(), strict=True) if not math.isfinite(v)]
@@ -216,15 +176,82 @@ class Level:
                 curiosity_mean=mean[4],
                 curiosity_min=curiosity_min,
                 curiosity_max=curiosity_max,
+                curiosity_samples=torch.cat(curiosity_samples).cpu() if curiosity_samples else torch.zeros(0),
             )
-            out["curiosity_samples"] = torch.cat(curiosity_samples).cpu()
         return out
 
-    def _optims(self) -> list[FlatAdam]:
+    def learn_from_batch(
+        self,
+        state: torch.Tensor,
+        action: torch.Tensor,
+        reward: torch.Tensor,
+        next_state: torch.Tensor,
+        goal: torch.Tensor,
+        done: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """One gradient step of critic, actor and forward model on one batch: the whole algorithm.
+
+        Returns the stats (mean Q, critic loss, actor loss, forward-model loss, mean r_c; zeros for
+        what HAC has not) and the batch's curiosity rewards r_c (None without a forward model).
+        """
+        s = self.settings
+        r_c = None
+        if self.forward_model is not None:
+            # Curiosity: the forward model's surprise, normalised, mixed with eta. The model is not
+            # changed by the critic's and actor's steps, so this prediction also gives its loss.
+            predicted_next = self.forward_model(state, action)
+            with torch.no_grad():
+                r_c = self.normaliser(surprise(predicted_next, next_state))
+            reward = mix_rewards(reward, r_c, s.eta)
+
+        # Critic: towards r + gamma * Q(s', pi(s')), with the networks as they are now.
+        with torch.no_grad():
+            next_q = self.critic(next_state, goal, self.actor(next_state, goal))
+            target = losses.critic_target(reward, next_q, done, s.gamma, s.horizon)
+        q = self.critic(state, goal, action)
+        critic_loss = losses.critic_loss(q, target)
+        _step(self.critic_optim, critic_loss)
+
+        # Actor: up the gradient of the updated critic, whose weights stay as they are.
+        self.critic.requires_grad_(False)
+        policy_action = self.actor(state, goal)
+        actor_loss = losses.actor_loss(self.critic(state, goal, policy_action))
+        if s.action_l2 > 0.0:
+            penalty = losses.action_penalty(policy_action, self.actor.offset, self.actor.half_range)
+            actor_loss = actor_loss + s.action_l2 * penalty
+        _step(self.actor_optim, actor_loss)
+        self.critic.requires_grad_(True)
+
+        stats = [q.detach().mean(), critic_loss.detach(), actor_loss.detach()]
+        if self.forward_model is None:
+            return torch.stack(stats + [torch.zeros((), device=self.device)] * 2), None
+        forward_model_loss = losses.forward_model_loss(predicted_next, next_state)
+        _step(self.forward_model_optim, forward_model_loss)
+        return torch.stack(stats + [forward_model_loss.detach(), r_c.mean()]), r_c
+
+    def _optims(self) -> list[Optimiser]:
         optims = [self.actor_optim, self.critic_optim]
         if self.forward_model is not None:
             optims.append(self.forward_model_optim)
         return optims
+
+    def use_reference_path(self) -> None:
+        """From now on update with stock modules (one autograd node per layer) and
+        ``torch.optim.Adam``: the plain reference that the fast path (:class:`LinearStack`,
+        :class:`FlatAdam`) is bitwise equal to (tests/test_speed_equivalence.py), and the floor
+        benchmarks/update_cost.py times it against. Checkpoints keep the same layout."""
+        s = self.settings
+        nets = [(self.actor, s.actor_lr), (self.critic, s.critic_lr)]
+        if self.forward_model is not None:
+            nets.append((self.forward_model, s.forward_model_lr))
+        optims: list[Optimiser] = []
+        for (net, lr), flat in zip(nets, self._optims(), strict=True):
+            net.fused = False
+            optims.append(torch.optim.Adam(net.parameters(), lr=lr))
+            optims[-1].load_state_dict(flat.state_dict())  # the same per-tensor layout
+        self.actor_optim, self.critic_optim = optims[0], optims[1]
+        if self.forward_model is not None:
+            self.forward_model_optim = optims[2]
 
     # --- checkpoints -------------------------------------------------------------------------
     def policy_state_dict(self) -> dict[str, Any]:

@@ -23,9 +23,9 @@ class FlatAdam:
     """``torch.optim.Adam`` for ``net``, whose parameters and gradients become views of two flat vectors.
 
     After construction ``p.data`` of every parameter is a view of :attr:`flat`, and ``p.grad`` a view
-    of :attr:`flat_grad`: whoever computes the gradients writes them into ``p.grad`` in place, then
-    calls :meth:`step`. Build it after the network has been moved to its device. Anything that
-    replaces a parameter or its gradient (``zero_grad()``, moving the network again,
+    of :attr:`flat_grad`, into which autograd adds in place: :meth:`zero_grad`, ``loss.backward()``,
+    :meth:`step`, as with any optimiser. Build it after the network has been moved to its device.
+    Anything that replaces a parameter or its gradient (``net.zero_grad()``, moving the network again,
     ``load_state_dict(assign=True)``) breaks the views; :meth:`check_views` says so.
 
     :meth:`state_dict` has the per-tensor layout of ``torch.optim.Adam(net.parameters())``, so a
@@ -66,6 +66,10 @@ class FlatAdam:
                     "FlatAdam: a parameter or its gradient is no longer a view of the flat vectors "
                     "(zero_grad(), a device move or load_state_dict(assign=True) after construction?)"
                 )
+
+    def zero_grad(self) -> None:
+        """Zero the gradients in place (autograd then adds into the flat views)."""
+        self.flat_grad.zero_()
 
     def step(self) -> None:
         self.optim.step()
