@@ -122,6 +122,9 @@ BAD_TRAIN_INPUTS = [
     (["--actor-lr", "0"], "--actor-lr must be positive"),
     (["--action-noise", "-1"], "must not be negative"),
     (["--threads", "0"], "--threads must be positive"),
+    (["--env", "FetchReach-v4", "--subgoal-low=-1e308,-1e308,-1e308", "--subgoal-high", "1e308,1e308,1e308"],
+     "must lie within +-1e+30"),
+    (["--env", "FetchReach-v4", "--goal-threshold", "1e39"], "must lie within"),
 ]
 BAD_OTHER_INPUTS = [
     (["train", "--resume", "/no/such/run"], "no run directory"),

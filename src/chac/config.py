@@ -195,6 +195,11 @@ class TrainConfig:
         for name in ADAPTER_FIELDS:
             if not all(math.isfinite(v) for v in getattr(self, name)):
                 raise ConfigError(f"--{_flag(name)} must be finite numbers, got {getattr(self, name)}")
+            if any(abs(v) > MAX_BOUND for v in getattr(self, name)):
+                raise ConfigError(
+                    f"--{_flag(name)} must lie within +-{MAX_BOUND:g} (the networks compute in float32), "
+                    f"got {_plain(getattr(self, name))}"
+                )
         for name in ("goal_threshold", "subgoal_threshold"):
             if any(v <= 0 for v in getattr(self, name)):
                 raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
@@ -211,6 +216,10 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
 
+
+MAX_BOUND = 1e30
+"""The largest magnitude of a subgoal bound or threshold: the networks compute in float32 (largest
+3.4e38), and a subgoal range must stay finite there and in numpy's sampling."""
 
 MAX_THREADS = 1024
 """The most torch or update threads a run may ask for."""
