@@ -166,12 +166,12 @@ def test_progress_csv_has_the_spread_of_r_c_per_level(tmp_path):
 
 
 def test_spread_columns_are_the_sample_std_and_percentiles_of_the_epochs_r_c():
-    from chac.trainer import _curiosity_spread
+    from chac.metrics import curiosity_spread
 
     rounds = [{"curiosity_samples": torch.linspace(-1.0, -0.5, 6)}, {}, {"curiosity_samples": torch.zeros(5)}]
-    out = _curiosity_spread(1, rounds)
+    out = curiosity_spread(1, rounds)
     values = torch.cat([torch.linspace(-1.0, -0.5, 6), torch.zeros(5)]).double()
     assert out["level1/curiosity_std"] == pytest.approx(float(values.std()))  # the sample std
     assert out["level1/curiosity_p10"] == pytest.approx(-0.9)
     assert out["level1/curiosity_p90"] == pytest.approx(0.0)
-    assert all(math.isnan(v) for v in _curiosity_spread(0, [{}, {}]).values())
+    assert all(math.isnan(v) for v in curiosity_spread(0, [{}, {}]).values())

@@ -112,13 +112,10 @@ trainer = Trainer.__new__(Trainer)  # only the stop handler is exercised
 trainer._stop_requested = False
 with trainer._graceful_stop():
     os.write(1, b"ready\n")
-    deadline = time.time() + 20
-    while time.time() < deadline:
+    deadline = time.time() + 60
+    # Print until the parent has sent all its signals (it then creates the file sys.argv[2]).
+    while time.time() < deadline and not os.path.exists(sys.argv[2]):
         print("x" * 4000)  # almost all the time is spent inside the stream's write
-        if trainer._stop_requested and time.time() > stop_seen + 1:
-            break
-        if not trainer._stop_requested:
-            stop_seen = time.time()
 os.write(1, b"stopped\n" if trainer._stop_requested else b"never stopped\n")
 """
 
@@ -128,14 +125,16 @@ def test_the_stop_handler_survives_signals_during_a_print(tmp_path):
     raise "reentrant call inside BufferedWriter" (it did in CI: the handler printed)."""
     script = tmp_path / "printing.py"
     script.write_text(_PRINTING_UNDER_SIGNALS)
+    done = tmp_path / "signals-sent"
     proc = subprocess.Popen(
-        [sys.executable, str(script), str(tmp_path / "train.log")],
+        [sys.executable, str(script), str(tmp_path / "train.log"), str(done)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )
     assert proc.stdout.readline() == b"ready\n"
     for _ in range(20):  # as the sweep does, but faster
         proc.send_signal(signal.SIGTERM)
         time.sleep(0.02)
+    done.touch()
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err.decode()
     assert out == b"stopped\n"

@@ -12,8 +12,7 @@ from chac.curiosity import CuriosityNormaliser, mix_rewards
 from chac.level import Level, LevelSettings
 from chac.losses import critic_target
 from chac.networks import Q_INIT, Actor, Critic, ForwardModel, q_bias
-from chac.replay_buffer import ReplayBuffer
-from chac.trainer import buffer_capacity
+from chac.replay_buffer import ReplayBuffer, buffer_capacity
 
 
 def test_q_bias_matches_the_formula():

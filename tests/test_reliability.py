@@ -266,7 +266,7 @@ def test_a_full_disk_is_one_line_and_exit_1_and_the_checkpoint_stays(tmp_path, c
 
 
 def test_a_full_disk_for_progress_csv_is_one_line(tmp_path, capsys, monkeypatch):
-    from chac.trainer import MetricsWriter
+    from chac.metrics import MetricsWriter
 
     def full(self, row):
         raise OSError(28, "No space left on device")

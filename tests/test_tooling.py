@@ -21,9 +21,10 @@ from chac.config import TrainConfig
 from chac.errors import RunFault
 from chac.evaluate import evaluate
 from chac.plotting import plot_curves
+from chac.progress import progress_bar
 from chac.results import find_runs, group_runs
 from chac.stats import bootstrap_ci, iqm, summarise
-from chac.trainer import Trainer, progress_bar
+from chac.trainer import Trainer
 
 TINY = TrainConfig(
     epochs=3,
@@ -170,14 +171,14 @@ def test_eval_writes_a_video(tmp_path):
 
 
 def test_progress_bar_falls_back_to_lines_when_not_a_terminal(monkeypatch, capsys):
-    import chac.trainer
+    import chac.progress
 
     with progress_bar(5, "x", quiet=True) as bar:
         assert type(bar).__name__ == "_NoBar"
     with progress_bar(5, "epoch 3") as bar:
         assert type(bar).__name__ == "_ProgressLines"
         bar.update()  # within 30 s of the start: no line
-        monkeypatch.setattr(chac.trainer, "PROGRESS_EVERY", 0.0)
+        monkeypatch.setattr(chac.progress, "PROGRESS_EVERY", 0.0)
         bar.update()
     assert capsys.readouterr().out.splitlines() == ["epoch 3: 2/5 training episodes, 0 s"]
 

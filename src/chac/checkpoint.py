@@ -15,6 +15,7 @@ from typing import Any
 
 import torch
 
+from chac import __version__
 from chac.errors import RunFault
 
 FORMAT_VERSION = 1
@@ -27,6 +28,12 @@ BEST = "best.pt"
 
 class CheckpointError(Exception):
     """A checkpoint that cannot be written or used; the message is one line for the user."""
+
+
+def header(config: dict[str, Any]) -> dict[str, Any]:
+    """The fields every chac checkpoint starts with: its layout's version, the chac version that
+    wrote it, and the run's config (as a table)."""
+    return {"format_version": FORMAT_VERSION, "chac_version": __version__, "config": config}
 
 
 def checkpoint_dir(run_dir: str | Path) -> Path:

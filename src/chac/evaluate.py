@@ -12,8 +12,11 @@ import torch
 
 from chac import checkpoint
 from chac.config import ConfigError, check_seed
+from chac.devices import resolve_device
 from chac.envs import make_hac_env
-from chac.trainer import build_hierarchy, load_run_config, resolve_device, test_seed
+from chac.hierarchy import Hierarchy
+from chac.run_dir import load_run_config
+from chac.seeding import test_seed
 
 
 @dataclass
@@ -60,7 +63,7 @@ def evaluate(
     torch.set_num_threads(config.threads)
     env, spec = make_hac_env(config, render_mode="rgb_array" if video else None)
     rng = np.random.default_rng(seed)
-    hierarchy = build_hierarchy(config, spec, resolve_device(config.device), rng)
+    hierarchy = Hierarchy.from_config(config, spec, resolve_device(config.device), rng)
     try:
         for level, level_state in zip(hierarchy.levels, state["levels"], strict=True):
             level.load_state_dict(level_state, policy_only=True)

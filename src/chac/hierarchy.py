@@ -21,10 +21,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 
+from chac.config import TrainConfig
 from chac.envs.base import HACSpec, goal_reached
 from chac.errors import NonFiniteError
-from chac.level import Level
+from chac.level import Level, LevelSettings
+from chac.replay_buffer import buffer_capacity
 from chac.transitions import (
     Attempt,
     hindsight_action,
@@ -97,9 +100,55 @@ class Hierarchy:
         self._given: list[int] = []
         self._reached: list[int] = []
 
+    @classmethod
+    def from_config(
+        cls, config: TrainConfig, spec: HACSpec, device: torch.device, rng: np.random.Generator
+    ) -> Hierarchy:
+        """The k levels of ``config``: level 0 acts in the env's action space, the others in the
+        subgoal space."""
+        levels = []
+        k = config.levels
+        ts = list(config.time_scales)
+        for i in range(k):
+            if i == 0:
+                offset = (spec.action_high + spec.action_low) / 2
+                half_range = (spec.action_high - spec.action_low) / 2
+            else:
+                offset, half_range = spec.subgoal_offset, spec.subgoal_half_range
+            capacity = buffer_capacity(
+                i, ts, config.buffer_episodes, config.buffer_cap, config.her_goals, config.subgoal_test_prob
+            )
+            settings = LevelSettings(
+                horizon=ts[i],
+                buffer_capacity=capacity,
+                eta=config.eta,
+                gamma=config.gamma,
+                actor_lr=config.actor_lr,
+                critic_lr=config.critic_lr,
+                forward_model_lr=config.forward_model_lr,
+                hidden=config.hidden,
+                forward_model_hidden=config.forward_model_hidden,
+                random_action_prob=config.random_action_prob,
+                noise=config.action_noise if i == 0 else config.subgoal_noise,
+                action_l2=config.action_l2,
+                curiosity_norm=config.curiosity_norm,
+                curiosity_window=config.curiosity_window,
+            )
+            goal_dim = spec.goal_dim if i == k - 1 else spec.subgoal_dim
+            levels.append(Level(i, spec.state_dim, goal_dim, offset, half_range, settings, device, rng))
+        return cls(spec, levels, ts, config.subgoal_test_prob, config.her_goals, rng)
+
     @property
     def k(self) -> int:
         return len(self.levels)
+
+    def check_finite_weights(self) -> None:
+        """:class:`NonFiniteError` where a level's actor or critic weights went NaN/inf (checked
+        before a checkpoint, which must never replace a good one by such weights)."""
+        for level in self.levels:
+            for name, net in (("actor", level.actor), ("critic", level.critic)):
+                if not all(bool(torch.isfinite(p).all()) for p in net.parameters()):
+                    raise NonFiniteError(f"level {level.index}: non-finite {name} weights")
 
     def _project(self, level: int, state: np.ndarray) -> np.ndarray:
         """A state in level ``level``'s goal space: the end-goal space at the top, subgoal space below."""

@@ -1,0 +1,208 @@
+"""A run directory and its files: its name, config.toml, the checks before a run starts or resumes in it,
+and finished.json.
+
+RUN_DIR/config.toml holds the effective configuration (with the chac version and git commit it
+ran from); progress.csv the metrics rows (:mod:`chac.metrics`); checkpoints/ the checkpoints
+(:mod:`chac.checkpoint`); .lock the lock of the process training in it (:mod:`chac.run_lock`);
+finished.json, once training completed, how it ended.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from chac import __version__, checkpoint
+from chac.config import TrainConfig, differences, load_config_file
+from chac.errors import ConfigError
+from chac.results import FINISHED
+from chac.run_lock import RunLock
+
+
+def run_name(config: TrainConfig, now: float | None = None) -> str:
+    """{env}__{exp}__{seed}__{time}, with the env id's '/' made file-name safe."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now))
+    return f"{config.env.replace('/', '-')}__{config.experiment()}__{config.seed}__{stamp}"
+
+
+def git_commit() -> str:
+    """The commit of the chac source tree this runs from, or 'unknown' (an installed wheel)."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if out.returncode != 0:
+        return "unknown"
+    return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def write_run_config(run_dir: Path, config: TrainConfig) -> None:
+    """config.toml: the effective configuration, written atomically (temporary file, rename)."""
+    saved = {"chac_version": __version__, "git_commit": git_commit(), "train": config.to_dict()}
+    path = run_dir / "config.toml"
+    tmp = path.with_name(".config.toml.tmp")
+    tmp.write_text(tomli_w.dumps(saved), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def update_run_config(run_dir: Path, config: TrainConfig) -> None:
+    """Rewrite config.toml of a resumed run given more epochs, so that it stays true: it says how
+    many epochs the run is now meant to reach."""
+    try:
+        write_run_config(run_dir, config)
+    except OSError as e:
+        raise ConfigError(f"cannot write {run_dir / 'config.toml'}: {e.strerror or e}") from None
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The config a run directory was started with (its config.toml)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(f"no run directory {run_dir}")
+    values = load_config_file(run_dir / "config.toml")
+    config = dataclasses.replace(TrainConfig(), **values)
+    config.validate()
+    return config
+
+
+def has_checkpoint(run_dir: str | Path) -> bool:
+    """Whether the run directory holds a latest checkpoint to continue from."""
+    return (checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST).is_file()
+
+
+def has_rows(progress: Path) -> bool:
+    """Whether a progress.csv holds any epoch row (beyond its header)."""
+    try:
+        with open(progress, encoding="utf-8") as f:
+            return sum(1 for line in f if line.strip()) > 1
+    except OSError:
+        return False
+
+
+def make_run_dir(config: TrainConfig) -> Path:
+    """The run directory of a new run (``run_dir``, or a fresh name under ``runs_dir``), created."""
+    path = Path(config.run_dir) if config.run_dir else Path(config.runs_dir) / run_name(config)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot write run directory {path}: {e.strerror or e}") from None
+    return path
+
+
+def claim_run_dir(path: Path, config: TrainConfig, lock: RunLock, restarted: bool) -> None:
+    """Start a new run in ``path``, whose ``lock`` the caller holds: refused (and the lock released)
+    where the directory already holds a run, then config.toml is written.
+
+    ``restarted``: ``--resume`` found the run stopped before its first checkpoint and said so.
+    """
+    try:
+        if (path / "progress.csv").exists():
+            if has_checkpoint(path) or has_rows(path / "progress.csv"):
+                lock.release()
+                raise ConfigError(
+                    f"run directory {path} already holds a run (progress.csv); "
+                    f"continue it with --resume {path}"
+                )
+            # Killed before its first checkpoint: nothing of it can be continued, so the
+            # same command starts it again rather than sending the user round in a circle.
+            if not restarted:  # --resume has said so already
+                print(
+                    f"chac train: {path} holds a run stopped before its first checkpoint; "
+                    "starting it again from scratch",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        write_run_config(path, config)
+    except OSError as e:
+        raise ConfigError(f"cannot write run directory {path}: {e.strerror or e}") from None
+
+
+def check_state_types(state: Any, run_dir: Path) -> None:
+    """One line for a checkpoint that loads but whose fields are not what chac writes."""
+    problem = None
+    if not isinstance(state, dict):
+        problem = "it is not a dictionary"
+    elif not isinstance(state.get("config"), dict):
+        problem = "its config is not a table"
+    elif not isinstance(state.get("history"), list) or not all(
+        isinstance(row, dict) and {"epoch", "test/success"} <= set(row) for row in state["history"]
+    ):
+        problem = "its history rows are malformed"
+    elif not isinstance(state.get("levels"), list):
+        problem = "its levels are not a list"
+    if problem:
+        raise checkpoint.CheckpointError(f"checkpoint in {run_dir} is not a chac checkpoint ({problem})")
+
+
+def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) -> None:
+    """One line naming every setting in which the checkpoint differs from the run's config.toml
+    (a hand-edited seed or batch size would otherwise be resumed without a word)."""
+    saved = state.get("config", {})
+    mine = config.to_dict()
+    differ = differences(saved, config)
+    if differ:
+        first = differ[0]
+        more = f" (and {', '.join(differ[1:])})" if len(differ) > 1 else ""
+        raise checkpoint.CheckpointError(
+            f"checkpoint in {run_dir} was made with {first} = {saved[first]!r}, "
+            f"but the run's config.toml has {mine[first]!r}{more}"
+        )
+
+
+def load_resume_state(run_dir: Path, config: TrainConfig) -> dict[str, Any] | None:
+    """The latest checkpoint of the run in ``run_dir``, checked to be chac's and made with
+    ``config``; None where the run stopped before its first checkpoint (it starts again).
+
+    Half-written checkpoint temporaries of a killed process are removed first.
+    """
+    checkpoint.remove_stale_temporaries(checkpoint.checkpoint_dir(run_dir))
+    if not has_checkpoint(run_dir) and not has_rows(run_dir / "progress.csv"):
+        return None
+    state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / checkpoint.LATEST)
+    check_state_types(state, run_dir)
+    check_compatible(state, config, run_dir)
+    return state
+
+
+@contextlib.contextmanager
+def checkpoint_fits(run_dir: Path) -> Iterator[None]:
+    """One line, instead of a traceback, for a checkpoint whose tensors do not fit the run's
+    config (raised inside while its state is loaded into a trainer)."""
+    try:
+        yield
+    except (KeyError, ValueError, RuntimeError, TypeError, AttributeError, IndexError) as e:
+        reason = str(e).splitlines()[0][:160]
+        raise checkpoint.CheckpointError(
+            f"checkpoint in {run_dir} does not fit its config ({reason})"
+        ) from None
+
+
+def mark_finished(run_dir: Path, epochs: int, early_stop: bool, test_success: float) -> None:
+    """finished.json says the run is complete (a sweep skips it unless given more epochs)."""
+    status = {"epochs": epochs, "early_stop": early_stop, "test_success": test_success}
+    path = run_dir / FINISHED
+    tmp = path.with_name(".finished.json.tmp")
+    try:
+        tmp.write_text(json.dumps(status), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as e:
+        raise ConfigError(f"cannot write {path}: {e.strerror or e}") from None
