@@ -2,6 +2,7 @@
 
     python experiments/curiosity_table.py docs/results/curiosity/point [--write|--check DOC]
     python experiments/curiosity_table.py docs/results/curiosity_signal.jsonl --write DOC
+    python experiments/curiosity_table.py docs/results/curiosity/ant --runs [--write|--check DOC]
 
 (DOC: docs/results/curiosity.md)
 
@@ -119,6 +120,32 @@ def table(folder: Path, max_epochs: int | None = None) -> str:
     return "\n".join(lines)
 
 
+RUN_POINTS = (500, 1000, 1500, 2000)
+"""Training episodes at which :func:`runs_table` shows each run's test success."""
+
+
+def runs_table(folder: Path) -> str:
+    """Each run's test success at :data:`RUN_POINTS` episodes, and its last epoch (uncut: the runs
+    that went on past the folder's budget)."""
+    runs = sorted(find_runs([folder]), key=lambda r: (_key(r), int(r.config.get("seed", 0))))
+    if not runs:
+        raise SystemExit(f"no runs under {folder}")
+    head = " | ".join(f"{p:,}" for p in RUN_POINTS)
+    lines = [
+        f"| configuration | seed | {head} | last epoch: episodes, test success | core-hours |",
+        "|---|---|" + "---|" * len(RUN_POINTS) + "---|---|",
+    ]
+    for r in runs:
+        at = {int(row["episodes"]): row["test/success"] for row in r.rows}
+        cells = " | ".join(f"{at[p]:.2f}" if p in at else "" for p in RUN_POINTS)
+        last = r.rows[-1]
+        lines.append(
+            f"| {_key(r)[2]} | {int(r.config.get('seed', 0))} | {cells} "
+            f"| {int(last['episodes']):,}, {last['test/success']:.2f} | {last['wall_time'] / 3600:.2f} |"
+        )
+    return "\n".join(lines)
+
+
 SIGNAL_ROWS = [
     ("history", "`history` (the paper's)"),
     ("frozen", "`frozen` (the original code's)"),
@@ -172,12 +199,16 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path)
     parser.add_argument("--epochs", type=int, default=None, help="cut every run at this epoch")
+    parser.add_argument("--runs", action="store_true", help="one row per run (table NAME_runs)")
     parser.add_argument("--write", type=Path, default=None, help="put the table into this markdown file")
     parser.add_argument("--check", type=Path, default=None, help="a markdown file that must hold the table")
     args = parser.parse_args()
     if args.folder.suffix == ".jsonl":
         out = signal_table(args.folder)
         name = "signal"
+    elif args.runs:
+        out = runs_table(args.folder)
+        name = f"{args.folder.name}_runs"
     else:
         out = table(args.folder, args.epochs)
         name = args.folder.name

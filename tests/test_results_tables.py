@@ -32,8 +32,11 @@ def test_the_doc_has_the_ablation_tables():
 @pytest.mark.parametrize("name", [t for t in _tables() if t != "signal"])
 def test_table_matches_the_committed_runs(name):
     module = _table_module()
-    folder = ROOT / "docs/results/curiosity" / name
-    assert module.embedded(DOC, name) == module.table(folder)
+    if name.endswith("_runs"):  # one row per run
+        expected = module.runs_table(ROOT / "docs/results/curiosity" / name.removesuffix("_runs"))
+    else:
+        expected = module.table(ROOT / "docs/results/curiosity" / name)
+    assert module.embedded(DOC, name) == expected
 
 
 def test_the_signal_table_matches_the_committed_measurement():
