@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import math
-import os
 import socket
 import time
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: headless frames
 
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+import chac.envs.mujoco_gl  # noqa: F401  (decides MUJOCO_GL, headless frames, before mujoco is imported)
 from chac.config import TrainConfig
 from chac.envs import hac_spec_of, make_env, preset_for
 from chac.envs.arm_reacher import GOAL_HIGH, GOAL_LOW, HOME, ArmReacherEnv

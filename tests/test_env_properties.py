@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -10,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import chac.envs  # noqa: F401  (registers the ids)
+from chac.envs.base import HookedGoalEnv
 from chac.envs.coppelia_reacher import SimulatorUnreachableError
 
 ENV_IDS = sorted(i for i in gym.registry if i.startswith("chac/"))
@@ -39,6 +43,45 @@ def test_every_env_is_covered():
         "chac/AntFourRooms-v0",
         "chac/UR5Reacher-v0",
     } <= set(ENV_IDS)
+
+
+def env_class(env_id: str) -> type:
+    """The class an id's entry point names, imported without making an env (no simulator needed)."""
+    module, name = gym.registry[env_id].entry_point.split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_every_env_runs_the_one_reset_and_step_of_its_base(env_id):
+    """A task fills in hooks (_start_episode, _apply_action, _simulate, state, ...); reset, step and the
+    observation dict are HookedGoalEnv's, for the MuJoCo envs as for the others."""
+    cls = env_class(env_id)
+    assert issubclass(cls, HookedGoalEnv)
+    for klass in cls.__mro__[: cls.__mro__.index(HookedGoalEnv)]:
+        own = {"reset", "step", "_obs"} & set(vars(klass))
+        assert not own, f"{klass.__module__}.{klass.__name__} defines its own {sorted(own)}"
+
+
+def test_only_the_base_builds_observation_spaces():
+    """chac's envs get their observation spaces from base.goal_observation_space (the adapter, which
+    wraps envs chac did not write, builds its own from theirs)."""
+    envs = Path(chac.envs.__file__).parent
+    builders = [f.name for f in sorted(envs.glob("*.py")) if "spaces.Dict(" in f.read_text()]
+    assert builders == ["adapter.py", "base.py"]
+
+
+def test_only_mujoco_gl_sets_mujoco_gl():
+    """MuJoCo reads MUJOCO_GL when first imported: one module of chac decides it, and every env module
+    imports mujoco through that module."""
+    package = Path(chac.envs.__file__).parents[1]
+    lines = {f.relative_to(package).as_posix(): f.read_text().splitlines()
+             for f in sorted(package.rglob("*.py"))}
+    setters = [name for name, text in lines.items()
+               if any("environ" in ln and "MUJOCO_GL" in ln for ln in text)]
+    assert setters == ["envs/mujoco_gl.py"]
+    direct = [name for name, text in lines.items()
+              if any(ln.startswith(("import mujoco", "from mujoco ")) for ln in text)]
+    assert direct == ["envs/mujoco_gl.py"]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

@@ -5,14 +5,12 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: headless frames
 
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+import chac.envs.mujoco_gl  # noqa: F401  (decides MUJOCO_GL, headless frames, before mujoco is imported)
 from chac.config import ConfigError, TrainConfig
 from chac.envs import fetch_base, hac_spec_of, make_env, preset_for
 from chac.envs.causal_dependency import MIN_SEPARATION, OBJECT_RANGE, TABLE_CENTRE, CausalDependencyEnv

@@ -64,7 +64,7 @@ def _check(argv: list[str], runs: Path) -> None:
     assert "Traceback" not in err and len(err.strip().splitlines()) <= 3, (argv, err)
     if code == 2:
         # Refused: without --show-config too, and before any work.
-        code, err = _run(["train", "--runs-dir", str(runs), "--epochs", "1", *argv])
+        code, err = _run(["train", "--runs-dir", str(runs), *argv])
         assert code == 2, (argv, err)
         assert not runs.exists() or not any(runs.iterdir()), (argv, list(runs.iterdir()))
 

@@ -4,12 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import tomllib
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: headless frames
-
-import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -21,6 +17,7 @@ from chac.envs.ant import START_HEIGHT, START_JOINTS
 from chac.envs.ant_four_rooms import DOORWAY, AntFourRoomsEnv, room_of
 from chac.envs.ant_reacher import AntReacherEnv
 from chac.envs.mujoco_base import FRAME_SIZE
+from chac.envs.mujoco_gl import mujoco  # MUJOCO_GL is decided there: headless frames
 from chac.envs.ur5_reacher import HOME, START_SPREAD, UR5ReacherEnv, forward_kinematics
 from chac.trainer import Trainer
 

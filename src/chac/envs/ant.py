@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from chac.envs.base import goal_observation_space
 from chac.envs.mujoco_base import CameraView, MujocoGoalEnv, visual_xml
 
 TIMESTEP = 0.02
@@ -102,7 +103,8 @@ def ant_model_xml(name: str, gear: float, walls: list[tuple[str, tuple, tuple]],
 
 
 class AntEnv(MujocoGoalEnv):
-    """An ant goal env; subclasses give the walls, the gear, the thresholds, bounds and sampler."""
+    """An ant goal env; subclasses give the walls, the gear, the thresholds, bounds and
+    ``_start_episode`` (a start from :meth:`start_configuration`, a goal with :meth:`goal_height`)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / (TIMESTEP * SUBSTEPS))}
     goal_marker_radius = 0.4
@@ -119,7 +121,7 @@ class AntEnv(MujocoGoalEnv):
     ):
         super().__init__(xml, SUBSTEPS, camera, render_mode)
         self.nq = self.model.nq
-        self._goal_env_spaces(goal_dim=3)
+        self.observation_space = goal_observation_space(self.model.nq + self.model.nv, goal_dim=3)
         self.goal_threshold = np.array(goal_threshold, dtype=np.float64)
         self.subgoal_threshold = np.array(subgoal_threshold, dtype=np.float64)
         # Subgoal space [x, y, z, vx, vy]: xy within the walls, z in [0, 1], speeds in +-3.

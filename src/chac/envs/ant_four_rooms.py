@@ -84,9 +84,10 @@ class AntFourRoomsEnv(AntEnv):
         magnitude = self.np_random.uniform(*ROOM_RANGE, size=2)
         return magnitude * np.array([1.0 if room & 1 else -1.0, 1.0 if room & 2 else -1.0])
 
-    def _sample(self):
+    def _start_episode(self) -> np.ndarray:
+        """A goal in a random room, the ant at rest in one of the three others."""
         goal_room = int(self.np_random.integers(4))
         start_room = (goal_room + int(self.np_random.integers(1, 4))) % 4
         goal = np.concatenate([self._in_room(goal_room), [self.goal_height()]])
-        qpos, qvel = self.start_configuration(self._in_room(start_room))
-        return qpos, qvel, goal
+        self.set_state(*self.start_configuration(self._in_room(start_room)))
+        return goal

@@ -53,12 +53,13 @@ class AntReacherEnv(AntEnv):
             render_mode=render_mode,
         )
 
-    def _sample(self):
+    def _start_episode(self) -> np.ndarray:
+        """A goal anywhere in +-9.5, the ant at rest more than 8 from it."""
         goal_xy = self.np_random.uniform(-SAMPLE_HALF, SAMPLE_HALF, size=2)
         goal = np.concatenate([goal_xy, [self.goal_height()]])
         while True:
             start_xy = self.np_random.uniform(-SAMPLE_HALF, SAMPLE_HALF, size=2)
             if np.linalg.norm(start_xy - goal_xy) > MIN_START_GOAL_DISTANCE:
                 break
-        qpos, qvel = self.start_configuration(start_xy)
-        return qpos, qvel, goal
+        self.set_state(*self.start_configuration(start_xy))
+        return goal

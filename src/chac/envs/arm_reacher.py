@@ -21,13 +21,13 @@ threshold 0.05 (DESIGN gives none; the end goal's). Every episode starts from ``
 from __future__ import annotations
 
 import math
-from typing import Any
 
-import numpy as np  # noqa: E402
-from gymnasium import spaces  # noqa: E402
+import numpy as np
+from gymnasium import spaces
 
-from chac.envs.mujoco_base import CameraView, MujocoGoalEnv, visual_xml  # noqa: E402
-from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
+from chac.envs.base import HACGoalEnv, goal_observation_space
+from chac.envs.mujoco_base import CameraView, MujocoGoalEnv, visual_xml
+from chac.envs.mujoco_gl import mujoco  # MUJOCO_GL is decided there
 
 BASE_POS = (0.4, 0.0, 0.9)
 """Where the arm's base stands (on a pedestal); the goal box lies 0.4 to 0.6 in front of it."""
@@ -111,11 +111,9 @@ def arm_model_xml() -> str:
 </mujoco>"""
 
 
-def set_reacher_spaces(env: Any, mode: str) -> None:
+def set_reacher_spaces(env: HACGoalEnv, mode: str) -> None:
     """The observation space, thresholds and subgoal bounds shared by this task's two simulators."""
-    state = spaces.Box(-np.inf, np.inf, shape=(3 if mode == "ik" else 15,), dtype=np.float64)
-    goal = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
-    env.observation_space = spaces.Dict({"observation": state, "achieved_goal": goal, "desired_goal": goal})
+    env.observation_space = goal_observation_space(3 if mode == "ik" else 15, goal_dim=3)
     env.goal_threshold = np.full(3, THRESHOLD)
     env.subgoal_threshold = np.full(3, THRESHOLD)
     env.subgoal_offset = SUBGOAL_OFFSET.copy()
@@ -154,8 +152,10 @@ class ArmReacherEnv(MujocoGoalEnv):
     def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
         return np.asarray(state)[..., :3]
 
-    def _sample(self):
-        return HOME.copy(), np.zeros(6), self.np_random.uniform(GOAL_LOW, GOAL_HIGH)
+    def _start_episode(self) -> np.ndarray:
+        """The arm at rest at HOME, a goal uniform in the goal box."""
+        self.set_state(HOME.copy(), np.zeros(6))
+        return self.np_random.uniform(GOAL_LOW, GOAL_HIGH)
 
     def solve_ik(self, target: np.ndarray) -> np.ndarray:
         """Joint angles that put the tip at ``target`` (damped least squares from the current angles)."""
@@ -176,20 +176,23 @@ class ArmReacherEnv(MujocoGoalEnv):
         mujoco.mj_forward(self.model, self.data)
         return solution
 
-    def step(self, action: np.ndarray):
+    def _apply_action(self, action: np.ndarray) -> None:
+        """Joint mode: the velocity servos' targets; ik mode: the joints put at the IK solution for the
+        moved target, with the velocity that takes them there in one action."""
         if self.mode == "joint":
-            return super().step(action)
-        action = self.checked_action(action)
-        target = self.tip() + action * MAX_DELTA
-        angles = self.solve_ik(target)
+            super()._apply_action(action)
+            return
+        angles = self.solve_ik(self.tip() + action * MAX_DELTA)
         self.data.qvel[:] = (angles - self.data.qpos) / (TIMESTEP * SUBSTEPS)
         self.data.qpos[:] = angles
+
+    def _simulate(self) -> None:
+        """Joint mode: the physics; ik mode is kinematic: the clock moves on, positions are recomputed."""
+        if self.mode == "joint":
+            super()._simulate()
+            return
         self.data.time += TIMESTEP * SUBSTEPS
         mujoco.mj_forward(self.model, self.data)
-        obs = self._obs()
-        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
-        info: dict[str, Any] = {"is_success": reward == 0.0}
-        return obs, reward, False, False, info
 
     def goal_marker_position(self, goal: np.ndarray) -> np.ndarray:
         return goal[:3]

@@ -8,6 +8,10 @@ Every environment of chac is a Gymnasium goal environment (observation dict with
 - the per-dimension thresholds under which an end goal or a subgoal counts as reached.
 
 The agent reads all of this from a :class:`HACSpec`, so it has no environment-specific code.
+
+:class:`HookedGoalEnv` holds the one ``reset`` and the one ``step`` of chac's own envs, and
+:func:`goal_observation_space` builds every env's observation space: a task supplies only the hooks
+listed on :class:`HookedGoalEnv` (how an episode starts, what an action does, what the state is).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 
 def goal_reached(achieved: np.ndarray, desired: np.ndarray, threshold: np.ndarray) -> np.ndarray:
@@ -31,6 +36,14 @@ def goal_reached(achieved: np.ndarray, desired: np.ndarray, threshold: np.ndarra
 def sparse_reward(achieved: np.ndarray, desired: np.ndarray, threshold: np.ndarray) -> np.ndarray:
     """The extrinsic reward of HAC: 0 where the goal is reached, -1 elsewhere (vectorised)."""
     return goal_reached(achieved, desired, threshold).astype(np.float32) - 1.0
+
+
+def goal_observation_space(state_dim: int, goal_dim: int, bound: float = np.inf) -> spaces.Dict:
+    """A goal env's observation space: the flat state and the achieved and desired goals, float64
+    boxes within +-``bound`` (unbounded unless the task confines them, as PointFourRooms does)."""
+    state = spaces.Box(-bound, bound, shape=(state_dim,), dtype=np.float64)
+    goal = spaces.Box(-bound, bound, shape=(goal_dim,), dtype=np.float64)
+    return spaces.Dict({"observation": state, "achieved_goal": goal, "desired_goal": goal})
 
 
 @dataclass(frozen=True)
@@ -83,7 +96,8 @@ class HACGoalEnv(gym.Env):
     """Base of chac's environments: a Gymnasium goal env that also describes itself for HAC.
 
     Subclasses set ``observation_space``, ``action_space``, the four arrays below, and implement
-    :meth:`project_to_goal`, :meth:`project_to_subgoal`, ``reset`` and ``step``.
+    :meth:`project_to_goal`, :meth:`project_to_subgoal`, ``reset`` and ``step``; chac's own envs get
+    ``reset`` and ``step`` from :class:`HookedGoalEnv`.
     """
 
     goal_threshold: np.ndarray
@@ -92,9 +106,11 @@ class HACGoalEnv(gym.Env):
     subgoal_half_range: np.ndarray
 
     def project_to_goal(self, state: np.ndarray) -> np.ndarray:
+        """The end-goal part of a state (or of a batch of states, along the last axis)."""
         raise NotImplementedError
 
     def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
+        """The subgoal part of a state (or of a batch of states, along the last axis)."""
         raise NotImplementedError
 
     def checked_action(self, action: np.ndarray) -> np.ndarray:
@@ -127,6 +143,68 @@ class HACGoalEnv(gym.Env):
             project_to_goal=self.project_to_goal,
             project_to_subgoal=self.project_to_subgoal,
         )
+
+
+class HookedGoalEnv(HACGoalEnv):
+    """Base of chac's own envs: the one ``reset`` and the one ``step``, built from small hooks.
+
+    Subclasses set ``observation_space`` (with :func:`goal_observation_space`), ``action_space``,
+    the thresholds and subgoal bounds, ``goal`` and ``subgoals``, and provide the hooks under "what
+    a subclass provides". A reset seeds ``np_random``, starts an episode (:meth:`_start_episode`)
+    and clears the subgoals; a step validates and clips the action, applies it
+    (:meth:`_apply_action`), advances the world (:meth:`_simulate`) and returns the observation,
+    the sparse reward and :meth:`_step_info`, never terminating or truncating.
+    """
+
+    goal: np.ndarray
+    """The end goal of the current episode (the observation's ``desired_goal``)."""
+    subgoals: list[np.ndarray]
+    """Subgoals to draw in rendered frames, lowest level first (set by the agent)."""
+
+    # --- what a subclass provides (besides the projections) --------------------------------------
+    def state(self) -> np.ndarray:
+        """The flat state vector now: the observation's ``observation`` entry."""
+        raise NotImplementedError
+
+    def _start_episode(self) -> np.ndarray:
+        """Put the task at a new episode's start, drawn with ``self.np_random``; return its end goal."""
+        raise NotImplementedError
+
+    def _apply_action(self, action: np.ndarray) -> None:
+        """Carry out an action, already validated and clipped to the action space."""
+        raise NotImplementedError
+
+    def _simulate(self) -> None:
+        """Advance the world by one action's time once the action is applied (kinematic tasks: nothing)."""
+
+    def _step_info(self, reward: float) -> dict[str, Any]:
+        """The info of a step with this reward: ``is_success``, and what a simulator has to report."""
+        return {"is_success": reward == 0.0}
+
+    # --- the episode ----------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        self.goal = np.asarray(self._start_episode(), dtype=np.float64)
+        self.subgoals = []
+        return self._obs(), {"is_success": False}
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        self._apply_action(self.checked_action(action))
+        self._simulate()
+        obs = self._obs()
+        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
+        return obs, reward, False, False, self._step_info(reward)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        """The goal-env observation now; each entry is an array of its own."""
+        state = self.state()
+        return {
+            "observation": state,
+            "achieved_goal": np.array(self.project_to_goal(state), dtype=np.float64),
+            "desired_goal": self.goal.copy(),
+        }
 
 
 def hac_spec_of(env: gym.Env) -> HACSpec:

@@ -32,11 +32,12 @@ threshold 0.041 (DESIGN gives none; the end goal's).
 
 from __future__ import annotations
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from chac.envs.fetch_base import MAX_DELTA, SUBSTEPS, TIMESTEP, FetchGoalEnv, fetch_scene_xml  # noqa: E402
-from chac.envs.mujoco_base import CameraView  # noqa: E402
-from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
+from chac.envs.base import goal_observation_space
+from chac.envs.fetch_base import MAX_DELTA, SUBSTEPS, TIMESTEP, FetchGoalEnv, fetch_scene_xml
+from chac.envs.mujoco_base import CameraView
+from chac.envs.mujoco_gl import mujoco  # MUJOCO_GL is decided there
 
 TABLE_CENTRE = np.array([0.922, 0.25])
 """xy of the table's centre: objects and subgoals are drawn around it."""
@@ -129,7 +130,7 @@ class CausalDependencyEnv(FetchGoalEnv):
         self.pressed = np.zeros(self.n_buttons, dtype=bool)
         self._object_velocities = np.zeros(3 * len(names))
         n_objects = len(names)
-        self._state_spaces(state_dim=3 + 3 * n_objects + 3 + 3 * n_objects, goal_dim=2)
+        self.observation_space = goal_observation_space(3 + 3 * n_objects + 3 + 3 * n_objects, goal_dim=2)
         self.goal_threshold = np.full(2, THRESHOLD)
         self.subgoal_threshold = np.full(2, THRESHOLD)
         self.subgoal_offset = TABLE_CENTRE.copy()
@@ -188,7 +189,9 @@ class CausalDependencyEnv(FetchGoalEnv):
         self.data.mocap_pos[self._mocap][2] = self._hold_z  # the rod's height never changes
         self.set_fingers(-1.0)  # the fingers hold the rod
 
-    def _after_physics(self) -> None:
+    def _simulate(self) -> None:
+        """The physics, then the buttons the rod's tip has reached sink, and the cage lifts once all are."""
+        super()._simulate()
         tip = self.rod_tip()
         for i in range(self.n_buttons):
             button = self._object_mocaps[1 + i]

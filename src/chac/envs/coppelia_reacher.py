@@ -39,7 +39,7 @@ from chac.envs.arm_reacher import (
     MODES,
     set_reacher_spaces,
 )
-from chac.envs.base import HACGoalEnv
+from chac.envs.base import HookedGoalEnv
 from chac.errors import ConfigError
 
 DEFAULT_HOST = "localhost"
@@ -94,7 +94,7 @@ def connect(host: str, port: int, timeout: float = PROBE_TIMEOUT_S) -> Any:
     return client, sim
 
 
-class CoppeliaReacherEnv(HACGoalEnv):
+class CoppeliaReacherEnv(HookedGoalEnv):
     """A UR5 in CoppeliaSim reaching a point with its tip."""
 
     metadata: dict[str, Any] = {"render_modes": [], "render_fps": 20}
@@ -113,15 +113,19 @@ class CoppeliaReacherEnv(HACGoalEnv):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3 if mode == "ik" else 6,), dtype=np.float32)
         set_reacher_spaces(self, mode)
         self.goal = np.zeros(3)
-        self.subgoals: list[np.ndarray] = []
+        self.subgoals = []
         self._build_scene()
 
     # --- the scene -------------------------------------------------------------------------------
+    def _stop_simulation(self) -> None:
+        """Stop CoppeliaSim's simulation and wait until it has stopped (scenes and joints are set then)."""
+        self.sim.stopSimulation()
+        while self.sim.getSimulationState() != self.sim.simulation_stopped:
+            pass
+
     def _build_scene(self) -> None:
         sim = self.sim
-        sim.stopSimulation()
-        while sim.getSimulationState() != sim.simulation_stopped:
-            pass
+        self._stop_simulation()
         sim.closeScene()
         model_dir = sim.getStringParam(sim.stringparam_modeldefaultdir)
         self.arm = sim.loadModel(f"{model_dir}/{ARM_MODEL}")
@@ -156,7 +160,8 @@ class CoppeliaReacherEnv(HACGoalEnv):
     def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
         return np.asarray(state)[..., :3]
 
-    def _state(self) -> np.ndarray:
+    def state(self) -> np.ndarray:
+        """The tip's xyz; in joint mode also the 6 joint angles and the 6 joint velocities."""
         tip = np.array(self.sim.getObjectPosition(self.tip, self.sim.handle_world))
         if self.mode == "ik":
             return tip
@@ -164,29 +169,23 @@ class CoppeliaReacherEnv(HACGoalEnv):
         speeds = [self.sim.getJointVelocity(j) for j in self.joints]
         return np.concatenate([tip, angles, speeds])
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        state = self._state()
-        return {"observation": state, "achieved_goal": state[:3].copy(), "desired_goal": self.goal.copy()}
-
-    # --- the episode -----------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+    # --- the episode: HookedGoalEnv's hooks -----------------------------------------------------
+    def _start_episode(self) -> np.ndarray:
+        """The arm at HOME, a new goal drawn and shown by the target sphere, the simulation started."""
         sim = self.sim
-        sim.stopSimulation()
-        while sim.getSimulationState() != sim.simulation_stopped:
-            pass
+        self._stop_simulation()
         for joint, angle in zip(self.joints, HOME, strict=True):
             sim.setJointPosition(joint, float(angle))
             if self.mode == "ik":
                 sim.setJointTargetPosition(joint, float(angle))
-        self.goal = self.np_random.uniform(GOAL_LOW, GOAL_HIGH)
-        sim.setObjectPosition(self.target, self.goal.tolist(), sim.handle_world)
+        goal = self.np_random.uniform(GOAL_LOW, GOAL_HIGH)
+        sim.setObjectPosition(self.target, goal.tolist(), sim.handle_world)
         sim.startSimulation()
-        self.subgoals = []
-        return self._obs(), {"is_success": False}
+        return goal
 
-    def step(self, action: np.ndarray):
-        action = self.checked_action(action)
+    def _apply_action(self, action: np.ndarray) -> None:
+        """ik mode: the IK target moved, the joints' position targets at the IK solution; joint mode:
+        the joints' target velocities."""
         sim = self.sim
         if self.mode == "ik":
             tip = np.array(sim.getObjectPosition(self.tip, sim.handle_world))
@@ -198,10 +197,10 @@ class CoppeliaReacherEnv(HACGoalEnv):
         else:
             for joint, speed in zip(self.joints, action * MAX_JOINT_SPEED, strict=True):
                 sim.setJointTargetVelocity(joint, float(speed))
-        sim.step()
-        obs = self._obs()
-        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
-        return obs, reward, False, False, {"is_success": reward == 0.0}
+
+    def _simulate(self) -> None:
+        """One CoppeliaSim step (stepping mode)."""
+        self.sim.step()
 
     def close(self) -> None:
         sim = getattr(self, "sim", None)

@@ -23,17 +23,15 @@ position and the simulation runs 10 actions' worth of physics with the mocap tar
 from __future__ import annotations
 
 import importlib.util
-import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
-import numpy as np  # noqa: E402
-from gymnasium import spaces  # noqa: E402
+import numpy as np
+from gymnasium import spaces
 
-from chac.envs.mujoco_base import FRAME_SIZE, CameraView, MujocoGoalEnv  # noqa: E402
-from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
-from chac.errors import ConfigError  # noqa: E402
+from chac.envs.mujoco_base import FRAME_SIZE, CameraView, MujocoGoalEnv
+from chac.envs.mujoco_gl import mujoco  # MUJOCO_GL is decided there
+from chac.errors import ConfigError
 
 TIMESTEP = 0.002
 """Physics step in seconds (that of gymnasium-robotics' Fetch scenes)."""
@@ -112,12 +110,26 @@ def fetch_scene_xml(name: str, worldbody: str, actuators: str = "", extra: str =
 </mujoco>"""
 
 
+def compile_fetch_scene(xml: str, edit: Callable[[mujoco.MjSpec], None] | None = None) -> mujoco.MjModel:
+    """The model of a Fetch scene, compiled through MjSpec so that ``edit`` can add to the included
+    robot (Causal dependency's rod on the gripper link)."""
+    spec = mujoco.MjSpec.from_string(xml)
+    for texture in spec.textures:
+        if texture.type == mujoco.mjtTexture.mjTEXTURE_SKYBOX:
+            # shared.xml's sky is green, the colour of level 1's subgoal marker: make it blue-grey.
+            texture.rgb1, texture.rgb2 = [0.55, 0.7, 0.85], [0.1, 0.15, 0.25]
+    if edit is not None:
+        edit(spec)
+    return spec.compile()
+
+
 class FetchGoalEnv(MujocoGoalEnv):
-    """A Fetch task: the mocap-driven gripper, the settled start, validated and clipped actions.
+    """A Fetch task: the mocap-driven gripper, and every episode from the settled start.
 
     A subclass passes its scene (see :func:`fetch_scene_xml`) and the robot base's xy, sets its spaces
     and thresholds, and implements ``_apply_action`` (what an action does before the physics runs),
-    ``state``, ``_sample_episode`` and the marker positions.
+    ``state``, ``_sample_episode`` and the marker positions; task logic that follows each action's
+    physics extends ``_simulate``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / (TIMESTEP * SUBSTEPS))}
@@ -127,27 +139,7 @@ class FetchGoalEnv(MujocoGoalEnv):
     def __init__(self, xml: str, base_xy: tuple[float, float], gripper_lift: float, camera: CameraView,
                  action_dim: int, render_mode: str | None = None,
                  edit: Callable[[mujoco.MjSpec], None] | None = None):
-        # MujocoGoalEnv.__init__ compiles an MJCF string; we compile through MjSpec instead, so that a
-        # task can add to the included robot (Causal dependency's rod on the gripper link) via ``edit``.
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
-        self.render_mode = render_mode
-        spec = mujoco.MjSpec.from_string(xml)
-        for texture in spec.textures:
-            if texture.type == mujoco.mjtTexture.mjTEXTURE_SKYBOX:
-                # shared.xml's sky is green, the colour of level 1's subgoal marker: make it blue-grey.
-                texture.rgb1, texture.rgb2 = [0.55, 0.7, 0.85], [0.1, 0.15, 0.25]
-        if edit is not None:
-            edit(spec)
-        self.model = spec.compile()
-        self.data = mujoco.MjData(self.model)
-        self.substeps = SUBSTEPS
-        self.camera_view = camera
-        self.goal = np.zeros(0)
-        self.subgoals: list[np.ndarray] = []
-        """Subgoals to draw in rendered frames, lowest level first (set by the agent)."""
-        self._renderer: mujoco.Renderer | None = None
-        self._instabilities_seen = 0
+        super().__init__(compile_fetch_scene(xml, edit), SUBSTEPS, camera, render_mode)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(action_dim,), dtype=np.float32)
         self._grip_site = self._id(mujoco.mjtObj.mjOBJ_SITE, "robot0:grip")
         self._gripper_body = self._id(mujoco.mjtObj.mjOBJ_BODY, "robot0:gripper_link")
@@ -193,7 +185,7 @@ class FetchGoalEnv(MujocoGoalEnv):
     def _prepare_start(self) -> None:
         """Hook for subclasses: adjust controls or bodies before the start configuration settles."""
 
-    # --- what a subclass provides ---------------------------------------------------------------
+    # --- what a subclass provides (besides HookedGoalEnv's hooks) --------------------------------
     def _apply_action(self, action: np.ndarray) -> None:
         """Turn a validated, clipped action into mocap targets and controls."""
         raise NotImplementedError
@@ -201,9 +193,6 @@ class FetchGoalEnv(MujocoGoalEnv):
     def _sample_episode(self) -> np.ndarray:
         """Draw a new episode (goal and any object positions) with ``self.np_random``; return the goal."""
         raise NotImplementedError
-
-    def _after_physics(self) -> None:
-        """Hook for subclasses: task logic that runs after each action's physics."""
 
     # --- the robot -----------------------------------------------------------------------------
     def gripper_position(self) -> np.ndarray:
@@ -226,40 +215,10 @@ class FetchGoalEnv(MujocoGoalEnv):
     def restore_start(self) -> None:
         """Put the simulation back in the settled start configuration."""
         qpos, qvel, mocap_pos, mocap_quat, ctrl = self._start
-        mujoco.mj_resetData(self.model, self.data)
-        self._instabilities_seen = 0
-        self.data.qpos[:] = qpos
-        self.data.qvel[:] = qvel
-        self.data.mocap_pos[:] = mocap_pos
-        self.data.mocap_quat[:] = mocap_quat
-        self.data.ctrl[:] = ctrl
-        mujoco.mj_forward(self.model, self.data)
-
-    def _state_spaces(self, state_dim: int, goal_dim: int) -> None:
-        state = spaces.Box(-np.inf, np.inf, shape=(state_dim,), dtype=np.float64)
-        goal = spaces.Box(-np.inf, np.inf, shape=(goal_dim,), dtype=np.float64)
-        self.observation_space = spaces.Dict(
-            {"observation": state, "achieved_goal": goal, "desired_goal": goal}
-        )
+        self.set_state(qpos, qvel, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl)
 
     # --- the episode ---------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super(MujocoGoalEnv, self).reset(seed=seed)  # seeds np_random (HACGoalEnv -> gym.Env)
+    def _start_episode(self) -> np.ndarray:
+        """The settled start, then the subclass's draw of the goal and objects."""
         self.restore_start()
-        self.goal = np.asarray(self._sample_episode(), dtype=np.float64)
-        self.subgoals = []
-        return self._obs(), {"is_success": False}
-
-    def step(self, action: np.ndarray):
-        self._apply_action(self.checked_action(action))
-        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
-        self._after_physics()
-        obs = self._obs()
-        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
-        info: dict[str, Any] = {"is_success": reward == 0.0}
-        if self._instabilities() > self._instabilities_seen:
-            self._instabilities_seen = self._instabilities()
-            info["simulation_unstable"] = True
-            message = f"{type(self).__name__}: the simulation became unstable and was reset"
-            warnings.warn(message, stacklevel=2)
-        return obs, reward, False, False, info
+        return self._sample_episode()

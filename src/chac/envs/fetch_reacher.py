@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from chac.envs.base import goal_observation_space
 from chac.envs.fetch_base import MAX_DELTA, FetchGoalEnv, fetch_scene_xml
 from chac.envs.mujoco_base import CameraView
 
@@ -45,7 +46,7 @@ class FetchReacherEnv(FetchGoalEnv):
         camera = CameraView(lookat=(1.25, 0.75, 0.55), distance=1.4, azimuth=200.0, elevation=-25.0)
         super().__init__(fetch_scene_xml("fetch_reacher", SCENE), BASE_XY, GRIPPER_LIFT, camera,
                          action_dim=4, render_mode=render_mode)
-        self._state_spaces(state_dim=7, goal_dim=3)
+        self.observation_space = goal_observation_space(7, goal_dim=3)
         self.goal_threshold = np.full(3, THRESHOLD)
         self.subgoal_threshold = np.full(3, THRESHOLD)
         self.subgoal_offset = self.initial_gripper + GOAL_LIFT

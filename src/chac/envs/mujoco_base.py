@@ -1,14 +1,16 @@
 """What chac's MuJoCo goal environments share: the model, substeps, the state vector, rendering.
 
-A subclass hands over an MJCF string and the number of physics steps per action, says how to draw
-a goal and a subgoal (a world position for each), and samples starts and goals in ``_sample``. The
-state is qpos followed by qvel; ``step`` clips the action to the action space, applies it as the
-controls for ``substeps`` physics steps and returns the goal-env observation with the sparse reward.
+A subclass hands over an MJCF string (or a model it compiled itself) and the number of physics steps
+per action, says how to draw a goal and a subgoal (a world position for each), and starts an episode
+in ``_start_episode`` (usually :meth:`MujocoGoalEnv.set_state` with a drawn start, returning a drawn
+goal). ``reset`` and ``step`` are :class:`chac.envs.base.HookedGoalEnv`'s; by default the state is qpos
+followed by qvel and an action is the controls for ``substeps`` physics steps. A step also reports,
+once, when MuJoCo found the simulation unstable and reset it (``info["simulation_unstable"]``).
 
 Rendering (``render_mode="rgb_array"``) needs no display: on Linux MUJOCO_GL defaults to ``egl``
-(set before mujoco is first imported). The end goal and each level's current subgoal (the
-``subgoals`` attribute, lowest level first, set by the agent) are drawn as coloured spheres added to
-the scene as user geoms, so they never take part in the physics.
+(decided in :mod:`chac.envs.mujoco_gl`, before mujoco is first imported). The end goal and each
+level's current subgoal (the ``subgoals`` attribute, lowest level first, set by the agent) are drawn
+as coloured spheres added to the scene as user geoms, so they never take part in the physics.
 """
 
 from __future__ import annotations
@@ -17,11 +19,11 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np  # noqa: E402
-from gymnasium import spaces  # noqa: E402
+import numpy as np
+from gymnasium import spaces
 
-from chac.envs.base import HACGoalEnv  # noqa: E402
-from chac.envs.mujoco_gl import mujoco  # noqa: E402  (MUJOCO_GL is decided there)
+from chac.envs.base import HookedGoalEnv
+from chac.envs.mujoco_gl import mujoco  # MUJOCO_GL is decided there
 
 GOAL_COLOUR = (0.9, 0.1, 0.1, 1.0)
 """RGBA of the end-goal marker (red)."""
@@ -61,7 +63,7 @@ def visual_xml(frame_size: int = FRAME_SIZE) -> str:
   </asset>"""
 
 
-class MujocoGoalEnv(HACGoalEnv):
+class MujocoGoalEnv(HookedGoalEnv):
     """A goal env simulated with the mujoco bindings; see the module docstring."""
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -71,36 +73,25 @@ class MujocoGoalEnv(HACGoalEnv):
     subgoal_marker_radius = 0.08
     """Radius of each subgoal sphere."""
 
-    def __init__(self, xml: str, substeps: int, camera: CameraView, render_mode: str | None = None):
+    def __init__(self, xml: str | mujoco.MjModel, substeps: int, camera: CameraView,
+                 render_mode: str | None = None):
+        """``xml`` is the scene's MJCF, or its model compiled already (Fetch edits an MjSpec first)."""
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
-        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.model = xml if isinstance(xml, mujoco.MjModel) else mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.substeps = substeps
         self.camera_view = camera
         self.goal = np.zeros(0)
-        self.subgoals: list[np.ndarray] = []
-        """Subgoals to draw in rendered frames, lowest level first (set by the agent)."""
+        self.subgoals = []
         self._renderer: mujoco.Renderer | None = None
         self._instabilities_seen = 0
         low = self.model.actuator_ctrlrange[:, 0].astype(np.float32)
         high = self.model.actuator_ctrlrange[:, 1].astype(np.float32)
         self.action_space = spaces.Box(low, high, dtype=np.float32)
 
-    def _goal_env_spaces(self, goal_dim: int) -> None:
-        """The observation space: the state vector, and the achieved and desired goals."""
-        state = spaces.Box(-np.inf, np.inf, shape=(self.model.nq + self.model.nv,), dtype=np.float64)
-        goal = spaces.Box(-np.inf, np.inf, shape=(goal_dim,), dtype=np.float64)
-        self.observation_space = spaces.Dict(
-            {"observation": state, "achieved_goal": goal, "desired_goal": goal}
-        )
-
-    # --- what a subclass provides ---------------------------------------------------------------
-    def _sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(qpos, qvel, goal) of a new episode, drawn with ``self.np_random``."""
-        raise NotImplementedError
-
+    # --- what a subclass provides (besides HookedGoalEnv's hooks) --------------------------------
     def goal_marker_position(self, goal: np.ndarray) -> np.ndarray:
         """Where in the world to draw an end goal."""
         raise NotImplementedError
@@ -109,48 +100,42 @@ class MujocoGoalEnv(HACGoalEnv):
         """Where in the world to draw a subgoal."""
         raise NotImplementedError
 
-    # --- simulation ------------------------------------------------------------------------------
+    # --- simulation: HookedGoalEnv's hooks, as most MuJoCo tasks need them ------------------------
     def state(self) -> np.ndarray:
         """The flat state: qpos then qvel."""
         return np.concatenate([self.data.qpos, self.data.qvel])
 
-    def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Put the simulation in this configuration, at rest otherwise (no controls, no forces)."""
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray, mocap_pos: np.ndarray | None = None,
+                  mocap_quat: np.ndarray | None = None, ctrl: np.ndarray | None = None) -> None:
+        """Put the simulation in this configuration, at rest otherwise: no forces, and the mocap
+        targets and controls given (MuJoCo's defaults, no controls, for those not given)."""
         mujoco.mj_resetData(self.model, self.data)
         self._instabilities_seen = 0
         self.data.qpos[:] = qpos
         self.data.qvel[:] = qvel
+        for name, value in (("mocap_pos", mocap_pos), ("mocap_quat", mocap_quat), ("ctrl", ctrl)):
+            if value is not None:
+                getattr(self.data, name)[:] = value
         mujoco.mj_forward(self.model, self.data)
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        state = self.state()
-        return {
-            "observation": state,
-            "achieved_goal": np.asarray(self.project_to_goal(state), dtype=np.float64),
-            "desired_goal": self.goal.copy(),
-        }
+    def _apply_action(self, action: np.ndarray) -> None:
+        """The action is the actuators' controls."""
+        self.data.ctrl[:] = action
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        qpos, qvel, goal = self._sample()
-        self.set_state(qpos, qvel)
-        self.goal = np.asarray(goal, dtype=np.float64)
-        self.subgoals = []
-        return self._obs(), {"is_success": False}
-
-    def step(self, action: np.ndarray):
-        self.data.ctrl[:] = self.checked_action(action)
+    def _simulate(self) -> None:
+        """One action lasts ``substeps`` physics steps."""
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
-        obs = self._obs()
-        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
-        info = {"is_success": reward == 0.0}
+
+    def _step_info(self, reward: float) -> dict[str, Any]:
+        """``is_success``, and ``simulation_unstable`` (with a warning) the first step after MuJoCo
+        found NaN or huge values and reset the simulation to its initial pose."""
+        info = super()._step_info(reward)
         if self._instabilities() > self._instabilities_seen:
-            # MuJoCo has reset the simulation to its initial pose: say so rather than stay silent.
             self._instabilities_seen = self._instabilities()
             info["simulation_unstable"] = True
             message = f"{type(self).__name__}: the simulation became unstable and was reset"
-            warnings.warn(message, stacklevel=2)
-        return obs, reward, False, False, info
+            warnings.warn(message, stacklevel=3)  # the caller of step
+        return info
 
     def _instabilities(self) -> int:
         """How often MuJoCo found NaN or huge values (and reset the simulation) since the last reset."""

@@ -13,12 +13,10 @@ along a wall it runs into and can never tunnel through one.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from gymnasium import spaces
 
-from chac.envs.base import HACGoalEnv
+from chac.envs.base import HookedGoalEnv, goal_observation_space
 
 ARENA_HALF = 1.0
 """The arena is [-ARENA_HALF, ARENA_HALF]^2."""
@@ -79,7 +77,7 @@ def room_of(position: np.ndarray) -> int:
     return int(position[0] >= 0) + 2 * int(position[1] >= 0)
 
 
-class PointFourRoomsEnv(HACGoalEnv):
+class PointFourRoomsEnv(HookedGoalEnv):
     """A kinematic point in four rooms; start and goal in different rooms."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -88,8 +86,7 @@ class PointFourRoomsEnv(HACGoalEnv):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
-        box = spaces.Box(-ARENA_HALF, ARENA_HALF, shape=(2,), dtype=np.float64)
-        self.observation_space = spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+        self.observation_space = goal_observation_space(2, goal_dim=2, bound=ARENA_HALF)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.goal_threshold = np.full(2, goal_threshold)
         self.subgoal_threshold = np.full(2, goal_threshold)
@@ -97,8 +94,7 @@ class PointFourRoomsEnv(HACGoalEnv):
         self.subgoal_half_range = np.full(2, ARENA_HALF)
         self.position = np.zeros(2)
         self.goal = np.zeros(2)
-        self.subgoals: list[np.ndarray] = []
-        """Subgoals to draw in rendered frames, lowest level first (set by the agent)."""
+        self.subgoals = []
 
     # --- HAC's view of the task -------------------------------------------------------------
     def project_to_goal(self, state: np.ndarray) -> np.ndarray:
@@ -107,33 +103,27 @@ class PointFourRoomsEnv(HACGoalEnv):
     def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
         return np.asarray(state)[..., :2]
 
-    # --- Gymnasium API -----------------------------------------------------------------------
+    # --- the episode: HookedGoalEnv's hooks ---------------------------------------------------
     def _sample_in_room(self, room: int) -> np.ndarray:
         magnitude = self.np_random.uniform(ROOM_MARGIN, ARENA_HALF - ROOM_MARGIN, size=2)
         signs = np.array([1.0 if room & 1 else -1.0, 1.0 if room & 2 else -1.0])
         return magnitude * signs
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        return {
-            "observation": self.position.copy(),
-            "achieved_goal": self.position.copy(),
-            "desired_goal": self.goal.copy(),
-        }
+    def state(self) -> np.ndarray:
+        """The point's position."""
+        return self.position.copy()
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+    def _start_episode(self) -> np.ndarray:
+        """Goal and start in two different rooms."""
         goal_room = int(self.np_random.integers(4))
         start_room = (goal_room + int(self.np_random.integers(1, 4))) % 4
-        self.goal = self._sample_in_room(goal_room)
+        goal = self._sample_in_room(goal_room)
         self.position = self._sample_in_room(start_room)
-        self.subgoals = []
-        return self._obs(), {"is_success": False}
+        return goal
 
-    def step(self, action: np.ndarray):
-        self.position = move(self.position, self.checked_action(action) * MAX_STEP)
-        obs = self._obs()
-        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
-        return obs, reward, False, False, {"is_success": reward == 0.0}
+    def _apply_action(self, action: np.ndarray) -> None:
+        """The action, times MAX_STEP, is the point's displacement, stopped by the walls."""
+        self.position = move(self.position, action * MAX_STEP)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from chac.envs.base import goal_observation_space
 from chac.envs.mujoco_base import CameraView, MujocoGoalEnv, visual_xml
 
 BASE_HEIGHT = 0.089159
@@ -159,7 +160,7 @@ class UR5ReacherEnv(MujocoGoalEnv):
     def __init__(self, render_mode: str | None = None):
         camera = CameraView(lookat=(0.0, 0.0, 0.0), distance=3.0, azimuth=135.0, elevation=-25.0)
         super().__init__(ur5_model_xml(), SUBSTEPS, camera, render_mode)
-        self._goal_env_spaces(goal_dim=3)
+        self.observation_space = goal_observation_space(self.model.nq + self.model.nv, goal_dim=3)
         self.goal_threshold = np.array([0.0291, 0.0436, 0.0873])
         self.subgoal_threshold = np.array([0.0873] * 3 + [2.0] * 3)
         self.subgoal_offset = np.zeros(6)
@@ -183,10 +184,11 @@ class UR5ReacherEnv(MujocoGoalEnv):
             if goal_is_feasible(goal):
                 return goal
 
-    def _sample(self):
+    def _start_episode(self) -> np.ndarray:
+        """A feasible goal, the arm at rest around HOME."""
         goal = self.sample_goal()
-        qpos = HOME + self.np_random.uniform(-START_SPREAD, START_SPREAD)
-        return qpos, np.zeros(3), goal
+        self.set_state(HOME + self.np_random.uniform(-START_SPREAD, START_SPREAD), np.zeros(3))
+        return goal
 
     # --- markers: the wrist where those angles would put it -----------------------------------
     def goal_marker_position(self, goal: np.ndarray) -> np.ndarray:
