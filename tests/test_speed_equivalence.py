@@ -50,6 +50,10 @@ def test_linear_stack_is_autograds_forward_and_backward(needs):
     assert x.grad is None or torch.equal(x.grad, expected_x)
     for p, g in zip(net.parameters(), expected, strict=True):
         assert (p.grad is None) == (g is None) and (g is None or torch.equal(p.grad, g))
+    # A second backward adds to the gradients, as autograd's accumulation does.
+    LinearStack.apply(x, *params).backward(grad_out)
+    for p, g in zip(net.parameters(), expected, strict=True):
+        assert g is None or torch.equal(p.grad, g + g)
 
 
 def test_networks_that_are_not_an_mlp_run_as_plain_modules():

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,6 +53,18 @@ Optimiser = FlatAdam | torch.optim.Optimizer
 """What a level steps its networks with (FlatAdam, or torch.optim.Adam on the reference path)."""
 
 
+@contextlib.contextmanager
+def _frozen(params: Sequence[torch.Tensor]) -> Iterator[None]:
+    """No gradients for these parameters inside (a critic's, during the actor's step)."""
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
+
+
 def _step(optim: Optimiser, loss: torch.Tensor) -> None:
     """One optimiser step down ``loss``."""
     optim.zero_grad()
@@ -88,6 +101,8 @@ class Level:
         self.actor = Actor(state_dim, goal_dim, offset_t, half_t, settings.hidden).to(device)
         self.critic = Critic(state_dim, goal_dim, action_dim, settings.horizon, settings.hidden)
         self.critic.to(device)
+        self._critic_params = tuple(self.critic.parameters())
+        self._no_curiosity = [torch.zeros((), device=device)] * 2  # HAC's forward-model stats
         # After .to(device): FlatAdam makes the parameters views of one vector per network.
         self.actor_optim: Optimiser = FlatAdam(self.actor, lr=settings.actor_lr)
         self.critic_optim: Optimiser = FlatAdam(self.critic, lr=settings.critic_lr)
@@ -213,18 +228,17 @@ class Level:
         _step(self.critic_optim, critic_loss)
 
         # Actor: up the gradient of the updated critic, whose weights stay as they are.
-        self.critic.requires_grad_(False)
-        policy_action = self.actor(state, goal)
-        actor_loss = losses.actor_loss(self.critic(state, goal, policy_action))
-        if s.action_l2 > 0.0:
-            penalty = losses.action_penalty(policy_action, self.actor.offset, self.actor.half_range)
-            actor_loss = actor_loss + s.action_l2 * penalty
-        _step(self.actor_optim, actor_loss)
-        self.critic.requires_grad_(True)
+        with _frozen(self._critic_params):
+            policy_action = self.actor(state, goal)
+            actor_loss = losses.actor_loss(self.critic(state, goal, policy_action))
+            if s.action_l2 > 0.0:
+                penalty = losses.action_penalty(policy_action, self.actor.offset, self.actor.half_range)
+                actor_loss = actor_loss + s.action_l2 * penalty
+            _step(self.actor_optim, actor_loss)
 
         stats = [q.detach().mean(), critic_loss.detach(), actor_loss.detach()]
         if self.forward_model is None:
-            return torch.stack(stats + [torch.zeros((), device=self.device)] * 2), None
+            return torch.stack(stats + self._no_curiosity), None
         forward_model_loss = losses.forward_model_loss(predicted_next, next_state)
         _step(self.forward_model_optim, forward_model_loss)
         return torch.stack(stats + [forward_model_loss.detach(), r_c.mean()]), r_c

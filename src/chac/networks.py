@@ -50,10 +50,12 @@ class LinearStack(torch.autograd.Function):
     """An :func:`mlp` as one node of autograd's graph: ``apply(x, w0, b0, w1, b1, ...)``.
 
     At chac's sizes (batch 1024, 64-wide layers) autograd's recording and replaying of one node per
-    Linear and ReLU costs about as much as the arithmetic. This node runs the kernels autograd runs
-    for them (``addmm`` forward; ``mm``, ``sum`` and ``threshold_backward`` backward), so the
-    results are bitwise those of the plain modules (tests/test_speed_equivalence.py), and computes
-    only the gradients that are needed (none for a critic frozen during the actor's step).
+    Linear and ReLU (and one more per parameter, to accumulate its gradient) costs about as much as
+    the arithmetic. This node runs the kernels autograd runs for them (``addmm`` forward; ``mm``,
+    ``sum`` and ``threshold_backward`` backward), so the results are bitwise those of the plain
+    modules (tests/test_speed_equivalence.py); it computes only the gradients that are needed
+    (none for a critic frozen during the actor's step) and adds the parameters' gradients into
+    their ``.grad`` in place, as autograd's accumulation would (so hooks on a parameter do not run).
     """
 
     @staticmethod
@@ -64,6 +66,7 @@ class LinearStack(torch.autograd.Function):
             x = torch.addmm(params[i + 1], x, params[i].t()).relu_()
         inputs.append(x)
         ctx.save_for_backward(*inputs, *params[0::2])
+        ctx.params = params
         return torch.addmm(params[-1], x, params[-2].t())
 
     @staticmethod
@@ -71,17 +74,25 @@ class LinearStack(torch.autograd.Function):
         saved = ctx.saved_tensors
         n = len(saved) // 2
         inputs, weights = saved[:n], saved[n:]
-        grads: list[torch.Tensor | None] = [None] * (1 + 2 * n)
+        grad_x = None
         for i in range(n - 1, -1, -1):
             if ctx.needs_input_grad[1 + 2 * i]:
-                grads[1 + 2 * i] = grad.t().mm(inputs[i])
-                grads[2 + 2 * i] = grad.sum(0)
+                _accumulate(ctx.params[2 * i], grad.t().mm(inputs[i]))
+                _accumulate(ctx.params[2 * i + 1], grad.sum(0))
             if i == 0:
                 if ctx.needs_input_grad[0]:
-                    grads[0] = grad.mm(weights[0])
+                    grad_x = grad.mm(weights[0])
                 break
             grad = aten.threshold_backward(grad.mm(weights[i]), inputs[i], 0)
-        return tuple(grads)
+        return (grad_x,) + (None,) * (2 * n)  # the parameters' gradients are in their .grad
+
+
+def _accumulate(param: torch.Tensor, grad: torch.Tensor) -> None:
+    """``param.grad += grad`` in place (the gradient's storage may be a view, see FlatAdam)."""
+    if param.grad is None:
+        param.grad = grad
+    else:
+        param.grad.add_(grad)
 
 
 class _MLPNetwork(nn.Module):
@@ -105,12 +116,12 @@ class _MLPNetwork(nn.Module):
         except ValueError:
             self.layers = None
         self.fused = self.layers is not None
+        self._params = tuple(t for layer in self.layers or () for t in (layer.weight, layer.bias))
 
     def body(self, x: torch.Tensor) -> torch.Tensor:
         if not self.fused or self.layers is None or x.dim() != 2:  # LinearStack takes batches
             return self.net(x)
-        params = [t for layer in self.layers for t in (layer.weight, layer.bias)]
-        return LinearStack.apply(x, *params)
+        return LinearStack.apply(x, *self._params)
 
 
 class Actor(_MLPNetwork):
