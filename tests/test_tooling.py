@@ -170,6 +170,21 @@ def test_eval_writes_a_video(tmp_path):
     assert (220, 40, 40) in colours and (40, 110, 220) in colours  # goal and level-0 subgoal
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (no file can be made there)")
+def test_eval_video_into_an_unwritable_place_is_one_line_before_any_episode(tmp_path):
+    Trainer(dataclasses.replace(TINY, epochs=1, run_dir=str(tmp_path / "run"))).train()
+    out = subprocess.run(
+        [sys.executable, "-m", "chac.cli", "eval", str(tmp_path / "run"), "--episodes", "1",
+         "--video", "/proc/chac-test-video.mp4"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "chac eval: error: cannot write video /proc/chac-test-video.mp4: No such file or directory"
+    ]
+    assert "episode" not in out.stdout  # refused before evaluating
+
+
 def test_progress_bar_falls_back_to_lines_when_not_a_terminal(monkeypatch, capsys):
     import chac.progress
 

@@ -60,6 +60,8 @@ def evaluate(
         raise ConfigError(f"--episodes must be positive, got {episodes}")
     seed = config.seed if seed is None else seed
 
+    if video:
+        check_video_path(Path(video))  # before minutes of rendering, not after
     torch.set_num_threads(config.threads)
     env, spec = make_hac_env(config, render_mode="rgb_array" if video else None)
     rng = np.random.default_rng(seed)
@@ -108,12 +110,27 @@ def evaluate(
     return EvalResult(float(np.mean(successes)), episodes, epoch, recorded, written)
 
 
+def check_video_path(path: Path) -> None:
+    """A one-line error now if ``path`` cannot be a video file (ffmpeg would otherwise fail after
+    the episodes, printing its own lines)."""
+    if path.suffix.lower() not in (".mp4", ".gif"):
+        raise ConfigError(f"--video must end in .mp4 or .gif, got {path.name}")
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "ab"):
+            pass
+    except OSError as e:
+        raise ConfigError(f"cannot write video {path}: {e.strerror or e}") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+
+
 def write_video(frames: list[np.ndarray], path: Path, fps: int) -> Path:
     """Frames to .mp4 (ffmpeg, bundled by imageio-ffmpeg) or .gif."""
     import imageio.v2 as imageio
 
-    if path.suffix.lower() not in (".mp4", ".gif"):
-        raise ConfigError(f"--video must end in .mp4 or .gif, got {path.name}")
+    check_video_path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.suffix.lower() == ".gif":
