@@ -48,6 +48,14 @@ toml_value = st.one_of(
 toml_key = st.one_of(st.sampled_from(OPTIONS), st.sampled_from(["no_such_option", "eta-", "Eta", "seed.x"]))
 
 
+SETTINGS = settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,  # the same examples in every CI run; widen max_examples to search further
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+
+
 def _run(argv: list[str]) -> tuple[int, str]:
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
@@ -69,7 +77,7 @@ def _check(argv: list[str], runs: Path) -> None:
         assert not runs.exists() or not any(runs.iterdir()), (argv, list(runs.iterdir()))
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@SETTINGS
 @given(
     st.lists(st.tuples(st.sampled_from(OPTIONS), cli_value), min_size=1, max_size=3),
     st.sampled_from(ENVS),
@@ -81,7 +89,7 @@ def test_any_option_values_end_in_status_0_or_one_line(tmp_path_factory, options
     _check(argv, tmp_path_factory.mktemp("runs") / "runs")
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@SETTINGS
 @given(
     st.lists(st.tuples(toml_key, toml_value), min_size=1, max_size=4),
     st.sampled_from(["", "[train]\n", "[other]\n", 'chac_version = "0"\n[train]\n']),
