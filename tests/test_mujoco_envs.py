@@ -292,3 +292,23 @@ def test_an_unstable_simulation_is_reported(tmp_path, monkeypatch):
         _, _, _, _, info = env.step(np.zeros(8, dtype=np.float32))
     assert info["simulation_unstable"]
     assert "simulation_unstable" not in env.step(np.zeros(8, dtype=np.float32))[4]  # reported once
+
+
+def test_an_env_left_open_exits_without_a_gl_traceback():
+    """A rendering env nobody closed must not print an EGLError traceback at interpreter exit."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import gymnasium as gym, chac\n"
+        "for env_id in ('chac/UR5Reacher-v0', 'chac/AntFourRooms-v0'):\n"
+        "    env = gym.make(env_id, render_mode='rgb_array'); env.reset(seed=0)\n"
+        "    assert env.render().ndim == 3\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
+        env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
+    )
+    assert out.returncode == 0, out.stderr
+    assert "Traceback" not in out.stderr and "Error" not in out.stderr, out.stderr

@@ -15,7 +15,10 @@ as coloured spheres added to the scene as user geoms, so they never take part in
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import warnings
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -174,6 +177,11 @@ class MujocoGoalEnv(HookedGoalEnv):
             return None
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, FRAME_SIZE, FRAME_SIZE)
+            # After the Renderer, whose GL backend registers its own teardown (eglTerminate) at
+            # exit: atexit runs last-registered first, so the envs close while EGL still works.
+            atexit.unregister(_close_renderers)
+            atexit.register(_close_renderers)
+            _RENDERING.add(self)
         self._renderer.update_scene(self.data, camera=self._camera())
         scene = self._renderer.scene
         if self.goal.size:
@@ -187,6 +195,19 @@ class MujocoGoalEnv(HookedGoalEnv):
 
     def close(self) -> None:
         if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+            renderer, self._renderer = self._renderer, None
+            with contextlib.suppress(Exception):  # a GL context that is already gone
+                renderer.close()
+        _RENDERING.discard(self)
         super().close()
+
+
+_RENDERING: weakref.WeakSet[MujocoGoalEnv] = weakref.WeakSet()
+"""Envs with an open renderer. An env nobody closed would free its GL context while the interpreter
+tears down, after EGL itself, and print an EGLError traceback; so they are closed at exit."""
+
+
+def _close_renderers() -> None:
+    for env in list(_RENDERING):
+        with contextlib.suppress(Exception):
+            env.close()
