@@ -312,3 +312,26 @@ def test_an_env_left_open_exits_without_a_gl_traceback():
     )
     assert out.returncode == 0, out.stderr
     assert "Traceback" not in out.stderr and "Error" not in out.stderr, out.stderr
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    ["chac/AntReacher-v0", "chac/AntFourRooms-v0", "chac/UR5Reacher-v0", "chac/ArmReacher-v0",
+     "chac/FetchReacher-v0", "chac/CausalDependency-v0"],
+)
+def test_no_robot_part_has_a_subgoal_markers_colour(env_id):
+    """Markers must be told apart from the robot in every frame (the UR5's blue links once looked
+    like level 0's subgoal)."""
+    import gymnasium as gym
+
+    from chac.envs.base import SUBGOAL_RGB
+
+    try:
+        model = gym.make(env_id).unwrapped.model
+    except ConfigError as e:  # the Fetch envs need gymnasium-robotics' model files
+        pytest.skip(str(e))
+    colours = [model.geom_rgba[model.geom_rgba[:, 3] > 0, :3], model.mat_rgba[:, :3]]
+    colours = np.concatenate([c for c in colours if len(c)])
+    for level, rgb in enumerate(SUBGOAL_RGB):
+        distance = np.linalg.norm(colours - np.asarray(rgb) / 255, axis=1)
+        assert distance.min() > 0.3, (level, colours[distance.argmin()])

@@ -112,7 +112,7 @@ def test_renders_walls_point_goal_and_subgoals():
     frame = env.render()
     assert frame.shape == (256, 256, 3) and frame.dtype == np.uint8
     colours = {tuple(c) for c in frame.reshape(-1, 3)}
-    assert (220, 40, 40) in colours and (40, 110, 220) in colours and (60, 60, 60) in colours
+    assert (220, 40, 40) in colours and (0, 230, 230) in colours and (60, 60, 60) in colours
 
 
 def test_describes_itself_for_hac():

@@ -167,7 +167,7 @@ def test_eval_writes_a_video(tmp_path):
     frames = imageio.mimread(result.video)
     assert len(frames) >= 2 and frames[0].shape == (256, 256, 3)
     colours = {tuple(c) for c in np.asarray(frames[1])[..., :3].reshape(-1, 3)}
-    assert (220, 40, 40) in colours and (40, 110, 220) in colours  # goal and level-0 subgoal
+    assert (220, 40, 40) in colours and (0, 230, 230) in colours  # goal and level-0 subgoal
 
 
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (no file can be made there)")

@@ -24,6 +24,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+GOAL_RGB = (220, 40, 40)
+"""Colour of the end-goal marker in every env's frames (red)."""
+SUBGOAL_RGB = ((0, 230, 230), (40, 190, 60), (200, 40, 200))
+"""Colours of the subgoal markers of levels 0, 1, 2 (cyan, green, magenta), the same in every env:
+the subgoal that level is pursuing, i.e. the one the level above proposed. No robot part of a chac
+env has a colour near them (tests/test_mujoco_envs.py); docs/environments.md lists them."""
+
 
 def goal_reached(achieved: np.ndarray, desired: np.ndarray, threshold: np.ndarray) -> np.ndarray:
     """True where every dimension is within its threshold: |desired_j - achieved_j| <= threshold_j.

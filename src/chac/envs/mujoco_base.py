@@ -25,14 +25,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from chac.envs.base import HookedGoalEnv
+from chac.envs.base import GOAL_RGB, SUBGOAL_RGB, HookedGoalEnv
 from chac.envs.mujoco_gl import mujoco  # MUJOCO_GL is decided there
 
-GOAL_COLOUR = (0.9, 0.1, 0.1, 1.0)
-"""RGBA of the end-goal marker (red)."""
-SUBGOAL_COLOURS = ((0.1, 0.35, 0.95, 1.0), (0.1, 0.8, 0.2, 1.0), (0.85, 0.1, 0.85, 1.0))
-"""RGBA of the subgoal markers of levels 0, 1, 2 (blue, green, magenta): the subgoal that level is
-pursuing, i.e. the one proposed by the level above it."""
+GOAL_COLOUR = (*(c / 255 for c in GOAL_RGB), 1.0)
+"""RGBA of the end-goal marker (:data:`chac.envs.base.GOAL_RGB`)."""
+SUBGOAL_COLOURS = tuple((*(c / 255 for c in rgb), 1.0) for rgb in SUBGOAL_RGB)
+"""RGBA of the subgoal markers of levels 0, 1, 2 (:data:`chac.envs.base.SUBGOAL_RGB`)."""
 
 FRAME_SIZE = 480
 """Width and height in pixels of a rendered frame."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from chac.envs.base import HookedGoalEnv, goal_observation_space
+from chac.envs.base import GOAL_RGB, SUBGOAL_RGB, HookedGoalEnv, goal_observation_space
 
 ARENA_HALF = 1.0
 """The arena is [-ARENA_HALF, ARENA_HALF]^2."""
@@ -143,9 +143,8 @@ class PointFourRoomsEnv(HookedGoalEnv):
             yy, xx = np.ogrid[:size, :size]
             frame[(xx - cx) ** 2 + (yy - cy) ** 2 <= radius**2] = colour
 
-        dot(self.goal, (220, 40, 40), 7)
-        subgoal_colours = [(40, 110, 220), (240, 160, 30), (150, 60, 200)]
+        dot(self.goal, GOAL_RGB, 7)
         for level, subgoal in enumerate(self.subgoals):
-            dot(subgoal, subgoal_colours[level % len(subgoal_colours)], 5)
+            dot(subgoal, SUBGOAL_RGB[level % len(SUBGOAL_RGB)], 5)
         dot(self.position, (30, 30, 30), 5)
         return frame
