@@ -335,3 +335,15 @@ def test_no_robot_part_has_a_subgoal_markers_colour(env_id):
     for level, rgb in enumerate(SUBGOAL_RGB):
         distance = np.linalg.norm(colours - np.asarray(rgb) / 255, axis=1)
         assert distance.min() > 0.3, (level, colours[distance.argmin()])
+
+
+@pytest.mark.parametrize("env_id", ["chac/FetchReacher-v0", "chac/CausalDependency-v0"])
+def test_the_fetch_mocap_crosshair_is_not_drawn(env_id):
+    import gymnasium as gym
+
+    try:
+        model = gym.make(env_id).unwrapped.model
+    except ConfigError as e:  # the Fetch envs need gymnasium-robotics' model files
+        pytest.skip(str(e))
+    crosshair = model.body_mocapid[model.geom_bodyid] >= 0
+    assert crosshair.any() and (model.geom_rgba[crosshair, 3] == 0).all()

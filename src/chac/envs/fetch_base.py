@@ -120,7 +120,12 @@ def compile_fetch_scene(xml: str, edit: Callable[[mujoco.MjSpec], None] | None =
             texture.rgb1, texture.rgb2 = [0.55, 0.7, 0.85], [0.1, 0.15, 0.25]
     if edit is not None:
         edit(spec)
-    return spec.compile()
+    model = spec.compile()
+    # The mocap body's crosshair (three thin translucent green boxes, no collisions) would show in
+    # every frame: hide it. Colours do not enter the physics.
+    crosshair = model.body_mocapid[model.geom_bodyid] >= 0
+    model.geom_rgba[crosshair, 3] = 0.0
+    return model
 
 
 class FetchGoalEnv(MujocoGoalEnv):
