@@ -126,3 +126,16 @@ def tiny_args(**changes: object) -> list[str]:
         if value is not None:
             args += ["--" + name.replace("_", "-"), str(value)]
     return args
+
+
+def marker_pixels(frame: np.ndarray, channel: int) -> np.ndarray:
+    """Pixels where one colour channel clearly dominates the other two (the red and green markers)."""
+    f = frame.astype(np.float64)
+    others = [c for c in range(3) if c != channel]
+    return (f[..., channel] > 100) & (f[..., channel] > 1.5 * f[..., others].max(axis=-1))
+
+
+def cyan_pixels(frame: np.ndarray) -> np.ndarray:
+    """Pixels of level 0's cyan subgoal marker: green and blue strong and alike, red weak."""
+    r, g, b = (frame[..., c].astype(np.float64) for c in range(3))
+    return (g > 100) & (b > 100) & (2 * r < np.minimum(g, b)) & (np.abs(g - b) < 0.3 * np.maximum(g, b))

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import cyan_pixels, marker_pixels
 from gymnasium.utils.env_checker import check_env
 
 import chac.envs.mujoco_gl  # noqa: F401  (decides MUJOCO_GL, headless frames, before mujoco is imported)
@@ -183,12 +184,6 @@ def test_a_missing_gymnasium_robotics_is_one_clear_line(monkeypatch):
         FetchReacherEnv()
 
 
-def _marker_pixels(frame: np.ndarray, channel: int) -> np.ndarray:
-    f = frame.astype(np.float64)
-    others = [c for c in range(3) if c != channel]
-    return (f[..., channel] > 100) & (f[..., channel] > 1.5 * f[..., others].max(axis=-1))
-
-
 @pytest.mark.parametrize("env_id", list(IDS))
 def test_renders_headless_with_goal_and_subgoal_markers(env_id):
     env = make_env(env_id, render_mode="rgb_array")
@@ -205,10 +200,10 @@ def test_renders_headless_with_goal_and_subgoal_markers(env_id):
     base.goal = np.zeros(0)
     empty = env.render()
     base.goal = goal
-    red = _marker_pixels(bare, 0).sum() - _marker_pixels(empty, 0).sum()
-    blue = _marker_pixels(frame, 2).sum() - _marker_pixels(bare, 2).sum()
-    green = _marker_pixels(frame, 1).sum() - _marker_pixels(bare, 1).sum()
-    assert red > 20 and blue > 20 and green > 20, (red, blue, green)
+    red = marker_pixels(bare, 0).sum() - marker_pixels(empty, 0).sum()
+    cyan = cyan_pixels(frame).sum() - cyan_pixels(bare).sum()
+    green = marker_pixels(frame, 1).sum() - marker_pixels(bare, 1).sum()
+    assert red > 20 and cyan > 20 and green > 20, (red, cyan, green)
     env.close()
 
 
