@@ -301,3 +301,19 @@ def test_a_well_formed_checkpoint_with_wrong_fields_is_one_line(tmp_path, capsys
     assert main(["train", "--resume", str(run), "--epochs", "2", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "checkpoint" in err[0] and "Traceback" not in err[0]
+
+
+def test_a_config_that_leaves_out_the_envs_preset_is_refused():
+    """TrainConfig(env=X) alone would train X with the point task's schedule (the preset skipped)."""
+    from chac.config import TrainConfig, check_preset_applied, resolve
+    from chac.errors import ConfigError
+    from chac.trainer import Trainer
+
+    with pytest.raises(ConfigError, match="leaves out the env's preset"):
+        Trainer(TrainConfig(env="chac/UR5Reacher-v0"))  # its preset: 3 levels x 10
+    check_preset_applied(TrainConfig(env="chac/AntFourRooms-v0"))  # its preset is chac's defaults
+    with pytest.raises(ConfigError, match="leaves out the env's preset"):
+        check_preset_applied(TrainConfig())  # the default env has a preset too
+    check_preset_applied(resolve({}, {"env": "chac/AntFourRooms-v0"})[0])  # as chac train builds it
+    check_preset_applied(TrainConfig(env="chac/AntFourRooms-v0", levels=2, time_scales=(5, 5)))  # chosen
+    check_preset_applied(TrainConfig(env="Pendulum-v1"))  # no preset: nothing to leave out

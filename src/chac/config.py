@@ -379,6 +379,23 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
     return out
 
 
+def check_preset_applied(config: TrainConfig) -> None:
+    """Refuse a config of an env with a preset in which every preset option still has chac's global
+    default: ``TrainConfig(env="chac/UR5Reacher-v0")`` would otherwise train the UR5 with 2 levels
+    x 27 (Ant four rooms' schedule, chac's defaults) instead of its 3 x 10, without a word. Setting
+    any of those options yourself (or building the config with :func:`resolve`, as ``chac train``
+    and :class:`chac.CHAC` do) is taken as a choice."""
+    preset = preset_for(config.env)
+    defaults = TrainConfig()
+    untouched = all(getattr(config, k) == getattr(defaults, k) for k in preset)
+    if preset and untouched and any(_plain(v) != _plain(getattr(defaults, k)) for k, v in preset.items()):
+        shown = ", ".join(f"{k}={_plain(v)}" for k, v in list(preset.items())[:3])
+        raise ConfigError(
+            f"TrainConfig(env={config.env!r}) leaves out the env's preset ({shown}, ...): build it with "
+            f"chac.config.resolve({{}}, {{'env': {config.env!r}, ...}}) or chac.CHAC, or set those options"
+        )
+
+
 def resolve(file_values: dict[str, Any], cli_values: dict[str, Any]) -> tuple[TrainConfig, dict[str, str]]:
     """The effective config and, per field, where its value came from (default, preset, file, cli)."""
     env = cli_values.get("env") or file_values.get("env") or TrainConfig.env

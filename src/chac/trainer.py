@@ -30,7 +30,7 @@ import torch
 
 import chac.run_dir
 from chac import checkpoint, resources
-from chac.config import TrainConfig
+from chac.config import TrainConfig, check_preset_applied
 from chac.devices import resolve_device
 from chac.envs import hac_env_of, make_hac_env
 from chac.errors import TrainingInterrupted
@@ -58,6 +58,7 @@ class Trainer:
         """``env``: an env instance or a function that makes one, instead of ``config.env``'s id.
         A function is called twice (training and test envs); an instance serves both."""
         config.validate()
+        check_preset_applied(config)
         self.config = config
         self.device = resolve_device(config.device)
         torch.set_num_threads(config.threads)
