@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-
 
 class ConfigError(ValueError):
     """A bad option value or config file; the CLI prints it as one line and exits with status 2."""
@@ -36,20 +34,3 @@ class SweepInterrupted(Exception):
 class RunFault(RuntimeError):
     """A fault of the machine, not of the input (a full disk, say): one line and exit status 1;
     the last good checkpoint stays."""
-
-
-def print_in_signal_handler(message: str) -> None:
-    """Write one line to stderr from a signal handler.
-
-    ``print`` there can interrupt a ``print`` of the main code on the same buffered stream and raise
-    "reentrant call inside BufferedWriter"; a raw ``os.write`` of the file descriptor cannot.
-    """
-    import os
-    import sys
-
-    try:
-        fd = sys.stderr.fileno()
-    except (AttributeError, OSError, ValueError):
-        fd = 2  # a stream without a descriptor (captured output): the process's own stderr
-    with contextlib.suppress(OSError):
-        os.write(fd, (message + "\n").encode("utf-8", "replace"))

@@ -4,12 +4,12 @@ episode boundary, a second SIGINT aborts at once."""
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any
-
-from chac.errors import print_in_signal_handler
 
 
 @contextlib.contextmanager
@@ -38,3 +38,17 @@ def graceful_stop(requested: Callable[[], bool], request: Callable[[], None]) ->
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def print_in_signal_handler(message: str) -> None:
+    """Write one line to stderr from a signal handler.
+
+    ``print`` there can interrupt a ``print`` of the main code on the same buffered stream and raise
+    "reentrant call inside BufferedWriter"; a raw ``os.write`` of the file descriptor cannot.
+    """
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = 2  # a stream without a descriptor (captured output): the process's own stderr
+    with contextlib.suppress(OSError):
+        os.write(fd, (message + "\n").encode("utf-8", "replace"))

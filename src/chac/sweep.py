@@ -25,9 +25,10 @@ from tqdm import tqdm
 
 from chac import checkpoint
 from chac.config import ConfigError, TrainConfig, check_seed, differences, load_config_file, resolve
-from chac.errors import SweepInterrupted, TrainingInterrupted, print_in_signal_handler
+from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
 from chac.run_lock import RunLock
+from chac.stop_signals import print_in_signal_handler
 from chac.trainer import Trainer
 
 MAX_SEEDS = 10_000
