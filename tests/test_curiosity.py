@@ -110,7 +110,7 @@ def test_help_names_the_normalisers_that_are_not_the_papers(capsys):
     assert "--curiosity-norm" in text and "history (the paper's" in text
     for name in ("window", "rank", "frozen"):
         assert f"{name} (" in text
-    assert text.count("NOT the paper's") == 3
+    assert text.count("NOT the paper's") == 3 + 1  # the three normalisers and --input-norm bounds
 
 
 def test_run_names_carry_a_normaliser_that_is_not_the_papers():

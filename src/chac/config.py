@@ -84,6 +84,10 @@ class TrainConfig:
     capacity, then frozen; unclipped)."""
     curiosity_window: int = 100
     """Update batches the window normaliser takes its min/max over (2.5 episodes of 40 updates)."""
+    input_norm: str = "none"
+    """How the networks see their inputs: none (the paper's: raw coordinates) or bounds (chac's,
+    NOT the paper's: each state, goal and action dimension minus the centre of its env-declared
+    range, divided by its half-range)."""
     her_goals: int = 2
     """Hindsight goals per sequence of attempts (random ones plus always the last)."""
     buffer_episodes: int = 500
@@ -106,7 +110,7 @@ class TrainConfig:
     """This run's directory; empty: runs_dir/{env}__{exp_name}__{seed}__{time}."""
     exp_name: str = ""
     """Experiment name in the run directory's name; empty: chac-eta{eta}[-{curiosity_norm} unless
-    history], or hac when eta = 1."""
+    history] or hac when eta = 1, then -inputs{input_norm} unless none."""
     quiet: bool = False
     """Print no per-epoch lines."""
 
@@ -124,10 +128,11 @@ class TrainConfig:
     def experiment(self) -> str:
         if self.exp_name:
             return self.exp_name
+        inputs = "" if self.input_norm == "none" else f"-inputs{self.input_norm}"
         if self.eta == 1.0:
-            return "hac"
+            return f"hac{inputs}"
         norm = "" if self.curiosity_norm == "history" else f"-{self.curiosity_norm}"
-        return f"chac-eta{self.eta:g}{norm}"
+        return f"chac-eta{self.eta:g}{norm}{inputs}"
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` with one line naming the first bad value."""
@@ -180,6 +185,9 @@ class TrainConfig:
             raise ConfigError(
                 f"--curiosity-norm must be one of {', '.join(NORMALISERS)}, got {self.curiosity_norm!r}"
             )
+        if self.input_norm not in INPUT_NORMS:
+            choices = ", ".join(INPUT_NORMS)
+            raise ConfigError(f"--input-norm must be one of {choices}, got {self.input_norm!r}")
         for name in ("random_action_prob", "subgoal_test_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"--{_flag(name)} must lie in [0, 1], got {getattr(self, name)}")
@@ -223,6 +231,9 @@ MAX_BOUND = 1e30
 
 MAX_THREADS = 1024
 """The most torch or update threads a run may ask for."""
+
+INPUT_NORMS = ("none", "bounds")
+"""Values of --input-norm: the paper's raw inputs, or inputs scaled by the env's declared bounds."""
 
 MAY_DIFFER = frozenset({"epochs", "quiet", "threads", "update_threads", "device", "run_dir", "runs_dir"})
 """Options in which a continued run may differ from how it was started: how far and how it runs,

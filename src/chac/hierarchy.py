@@ -134,8 +134,22 @@ class Hierarchy:
                 curiosity_norm=config.curiosity_norm,
                 curiosity_window=config.curiosity_window,
             )
-            goal_dim = spec.goal_dim if i == k - 1 else spec.subgoal_dim
-            levels.append(Level(i, spec.state_dim, goal_dim, offset, half_range, settings, device, rng))
+            top = i == k - 1
+            goal_dim = spec.goal_dim if top else spec.subgoal_dim
+            state_bounds = goal_bounds = None
+            if config.input_norm == "bounds":  # not the paper's: it feeds the networks raw inputs
+                state_bounds = (spec.state_offset, spec.state_half_range)
+                goal_bounds = (
+                    (spec.goal_offset, spec.goal_half_range)
+                    if top
+                    else (spec.subgoal_offset, spec.subgoal_half_range)
+                )
+            levels.append(
+                Level(
+                    i, spec.state_dim, goal_dim, offset, half_range, settings, device, rng,
+                    state_bounds, goal_bounds,
+                )
+            )
         return cls(spec, levels, ts, config.subgoal_test_prob, config.her_goals, rng)
 
     @property

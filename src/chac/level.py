@@ -49,6 +49,18 @@ class LevelSettings:
     """Update batches the ``window`` normaliser takes its range over."""
 
 
+Bounds = tuple[np.ndarray, np.ndarray]
+"""(offset, half_range) per dimension of a space."""
+
+
+def _concat_bounds(*bounds: Bounds | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The bounds of a network's concatenated input, from the bounds of each of its parts."""
+    parts = [b for b in bounds if b is not None]
+    offset = np.concatenate([np.asarray(o, dtype=np.float64) for o, _ in parts])
+    half_range = np.concatenate([np.asarray(h, dtype=np.float64) for _, h in parts])
+    return torch.as_tensor(offset, dtype=torch.float32), torch.as_tensor(half_range, dtype=torch.float32)
+
+
 Optimiser = FlatAdam | torch.optim.Optimizer
 """What a level steps its networks with (FlatAdam, or torch.optim.Adam on the reference path)."""
 
@@ -85,7 +97,12 @@ class Level:
         settings: LevelSettings,
         device: torch.device,
         rng: np.random.Generator,
+        state_bounds: Bounds | None = None,
+        goal_bounds: Bounds | None = None,
     ):
+        """``state_bounds`` and ``goal_bounds`` (offset, half-range per dimension), when given, make
+        every network scale its inputs to about [-1, 1] (``input_norm = "bounds"``): states and goals
+        by these, actions by the level's action bounds. None: raw inputs, as in the paper."""
         self.index = index
         self.settings = settings
         self.device = device
@@ -98,8 +115,13 @@ class Level:
 
         offset_t = torch.as_tensor(self.action_offset, dtype=torch.float32)
         half_t = torch.as_tensor(self.action_half_range, dtype=torch.float32)
-        self.actor = Actor(state_dim, goal_dim, offset_t, half_t, settings.hidden).to(device)
-        self.critic = Critic(state_dim, goal_dim, action_dim, settings.horizon, settings.hidden)
+        action_bounds = (self.action_offset, self.action_half_range)
+        scaled = state_bounds is not None and goal_bounds is not None
+        actor_in = _concat_bounds(state_bounds, goal_bounds) if scaled else None
+        critic_in = _concat_bounds(state_bounds, goal_bounds, action_bounds) if scaled else None
+        model_in = _concat_bounds(state_bounds, action_bounds) if scaled else None
+        self.actor = Actor(state_dim, goal_dim, offset_t, half_t, settings.hidden, actor_in).to(device)
+        self.critic = Critic(state_dim, goal_dim, action_dim, settings.horizon, settings.hidden, critic_in)
         self.critic.to(device)
         self._critic_params = tuple(self.critic.parameters())
         self._no_curiosity = [torch.zeros((), device=device)] * 2  # HAC's forward-model stats
@@ -110,7 +132,9 @@ class Level:
         self.curious = settings.eta < 1.0
         self.forward_model: ForwardModel | None = None
         if self.curious:
-            self.forward_model = ForwardModel(state_dim, action_dim, settings.forward_model_hidden)
+            self.forward_model = ForwardModel(
+                state_dim, action_dim, settings.forward_model_hidden, model_in
+            )
             self.forward_model.to(device)
             self.forward_model_optim: Optimiser = FlatAdam(self.forward_model, lr=settings.forward_model_lr)
         self.normaliser = make_normaliser(

@@ -95,6 +95,10 @@ def _accumulate(param: torch.Tensor, grad: torch.Tensor) -> None:
         param.grad.add_(grad)
 
 
+InputBounds = tuple[torch.Tensor, torch.Tensor]
+"""(offset, half_range) per input dimension of a network, in the order of its concatenated inputs."""
+
+
 class _MLPNetwork(nn.Module):
     """A network whose body is ``self.net``, run as one :class:`LinearStack` when it is an :func:`mlp`.
 
@@ -109,7 +113,18 @@ class _MLPNetwork(nn.Module):
     """True: run ``net`` as one :class:`LinearStack`; False: as plain modules, one graph node per
     layer (the reference path of :meth:`chac.level.Level.use_reference_path`)."""
 
-    def _build(self, net: nn.Module) -> None:
+    input_scaled: bool = False
+    """True when the network maps its inputs x to (x - input_offset) / input_half_range first
+    (``input_norm = "bounds"``); False: it sees the raw inputs, as the paper's networks do."""
+
+    def _build(self, net: nn.Module, input_bounds: InputBounds | None = None) -> None:
+        if input_bounds is not None:
+            offset, half_range = input_bounds
+            if torch.any(half_range <= 0):
+                raise ValueError("every input half-range must be positive")
+            self.register_buffer("input_offset", offset.clone().float())
+            self.register_buffer("input_inv_half_range", 1.0 / half_range.clone().float())
+            self.input_scaled = True
         self.net = net
         try:
             self.layers = linear_layers(net) if isinstance(net, nn.Sequential) else None
@@ -119,6 +134,8 @@ class _MLPNetwork(nn.Module):
         self._params = tuple(t for layer in self.layers or () for t in (layer.weight, layer.bias))
 
     def body(self, x: torch.Tensor) -> torch.Tensor:
+        if self.input_scaled:
+            x = (x - self.input_offset) * self.input_inv_half_range
         if not self.fused or self.layers is None or x.dim() != 2:  # LinearStack takes batches
             return self.net(x)
         return LinearStack.apply(x, *self._params)
@@ -134,9 +151,10 @@ class Actor(_MLPNetwork):
         offset: torch.Tensor,
         half_range: torch.Tensor,
         hidden: Sequence[int] = (64, 64, 64),
+        input_bounds: InputBounds | None = None,
     ):
         super().__init__()
-        self._build(mlp(state_dim + goal_dim, hidden, offset.shape[0]))
+        self._build(mlp(state_dim + goal_dim, hidden, offset.shape[0]), input_bounds)
         self.register_buffer("offset", offset.clone().float())
         self.register_buffer("half_range", half_range.clone().float())
 
@@ -154,6 +172,8 @@ class Actor(_MLPNetwork):
         x = torch.from_numpy(np.concatenate((state, goal)).astype(np.float32))
         if self.layers is None:  # not an mlp(): the module call
             return self(x[: len(state)], x[len(state) :]).numpy().astype(np.float64)
+        if self.input_scaled:
+            x.sub_(self.input_offset).mul_(self.input_inv_half_range)
         *hidden, head = self.layers
         for layer in hidden:
             x = torch.addmv(layer.bias, layer.weight, x).relu_()
@@ -180,9 +200,10 @@ class Critic(_MLPNetwork):
         action_dim: int,
         horizon: int,
         hidden: Sequence[int] = (64, 64, 64),
+        input_bounds: InputBounds | None = None,
     ):
         super().__init__()
-        self._build(mlp(state_dim + goal_dim + action_dim, hidden, 1))
+        self._build(mlp(state_dim + goal_dim + action_dim, hidden, 1), input_bounds)
         self.horizon = float(horizon)
         self.bias = q_bias(horizon)
 
@@ -198,12 +219,18 @@ class ForwardModel(_MLPNetwork):
     after the level below finished its attempt.
     """
 
-    def __init__(self, state_dim: int, action_dim: int, hidden: Sequence[int] = (256, 256, 256)):
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        hidden: Sequence[int] = (256, 256, 256),
+        input_bounds: InputBounds | None = None,
+    ):
         super().__init__()
         net = mlp(state_dim + action_dim, hidden, state_dim)
         # The small head suits Q; a forward model predicts states of any scale, so use the default.
         net[-1].reset_parameters()
-        self._build(net)
+        self._build(net, input_bounds)
 
     def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.body(torch.cat([state, action], dim=-1))

@@ -60,6 +60,10 @@ def _fmt(values: np.ndarray) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
 
 
+MAX_DECLARED_HALF_RANGE = 1e6
+"""Observation bounds wider than this are taken for "unbounded" (some envs use +-float32 max)."""
+
+
 class GoalEnvAdapter(gym.Wrapper):
     """A goal env seen the way HAC needs it; build it with :func:`adapt`."""
 
@@ -92,6 +96,15 @@ class GoalEnvAdapter(gym.Wrapper):
         self.subgoal_half_range = (subgoal_high - subgoal_low) / 2
         self.goal_threshold = goal_threshold
         self.subgoal_threshold = subgoal_threshold
+        # input_norm = "bounds": the observation by its Box bounds where they are a real range
+        # (unscaled where infinite or huge), the achieved and desired goals by the subgoal bounds.
+        low, high = obs_box.low.astype(np.float64), obs_box.high.astype(np.float64)
+        with np.errstate(over="ignore", invalid="ignore"):
+            finite = np.isfinite(high - low) & (high > low) & (high - low <= 2 * MAX_DECLARED_HALF_RANGE)
+            obs_offset = np.where(finite, (high + low) / 2, 0.0)
+            obs_half = np.where(finite, (high - low) / 2, 1.0)
+        self.state_offset = np.concatenate([obs_offset, self.subgoal_offset]).astype(np.float64)
+        self.state_half_range = np.concatenate([obs_half, self.subgoal_half_range]).astype(np.float64)
         self.subgoals: list[np.ndarray] = []
         """Kept for the agent's convention; the adapted env draws no subgoal markers."""
 
@@ -129,6 +142,10 @@ class GoalEnvAdapter(gym.Wrapper):
             subgoal_threshold=self.subgoal_threshold,
             project_to_goal=self.project_to_goal,
             project_to_subgoal=self.project_to_subgoal,
+            state_offset=self.state_offset,
+            state_half_range=self.state_half_range,
+            goal_offset=self.subgoal_offset,
+            goal_half_range=self.subgoal_half_range,
         )
 
 

@@ -130,6 +130,9 @@ class AntEnv(MujocoGoalEnv):
             [subgoal_xy_half_range, subgoal_xy_half_range, SUBGOAL_MAX_HEIGHT / 2, SUBGOAL_MAX_SPEED,
              SUBGOAL_MAX_SPEED]
         )
+        # State: torso xyz and its xy speed in the subgoal ranges; the other qpos and qvel unscaled.
+        nq = self.model.nq
+        self.set_input_bounds_from_subgoals({0: 0, 1: 1, 2: 2, nq: 3, nq + 1: 4}, [0, 1, 2])
 
     # --- HAC's view of the task -------------------------------------------------------------
     def project_to_goal(self, state: np.ndarray) -> np.ndarray:

@@ -118,6 +118,7 @@ def set_reacher_spaces(env: HACGoalEnv, mode: str) -> None:
     env.subgoal_threshold = np.full(3, THRESHOLD)
     env.subgoal_offset = SUBGOAL_OFFSET.copy()
     env.subgoal_half_range = SUBGOAL_HALF_RANGE.copy()
+    env.set_input_bounds_from_subgoals({0: 0, 1: 1, 2: 2}, [0, 1, 2])  # the tip; joints unscaled
 
 
 class ArmReacherEnv(MujocoGoalEnv):

@@ -16,7 +16,7 @@ listed on :class:`HookedGoalEnv` (how an episode starts, what an action does, wh
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -75,6 +75,14 @@ class HACSpec:
     """Maps a state to the end-goal space (what the top level's goal is compared with)."""
     project_to_subgoal: Callable[[np.ndarray], np.ndarray]
     """Maps a state to the subgoal space (what a lower level's goal is compared with)."""
+    state_offset: np.ndarray | None = None
+    """Centre of the states' usual range per dimension (``input_norm = "bounds"``); None: 0."""
+    state_half_range: np.ndarray | None = None
+    """Half-width of the states' usual range per dimension; None: 1 (the state is not scaled)."""
+    goal_offset: np.ndarray | None = None
+    """Centre of the end-goal space per dimension; None: 0."""
+    goal_half_range: np.ndarray | None = None
+    """Half-width of the end-goal space per dimension; None: 1."""
 
     @property
     def action_dim(self) -> int:
@@ -89,6 +97,20 @@ class HACSpec:
         return int(self.subgoal_offset.shape[0])
 
     def __post_init__(self) -> None:
+        # Fill the input bounds an env does not declare with the identity (offset 0, half-range 1).
+        for name, dim, fill in (
+            ("state_offset", self.state_dim, 0.0),
+            ("state_half_range", self.state_dim, 1.0),
+            ("goal_offset", self.goal_dim, 0.0),
+            ("goal_half_range", self.goal_dim, 1.0),
+        ):
+            value = getattr(self, name)
+            value = np.full(dim, fill) if value is None else np.asarray(value, dtype=np.float64)
+            if value.shape != (dim,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"{name} must be {dim} finite numbers, got {value}")
+            object.__setattr__(self, name, value)
+        if np.any(self.state_half_range <= 0) or np.any(self.goal_half_range <= 0):
+            raise ValueError("every state and goal half-range must be positive")
         if self.subgoal_threshold.shape != self.subgoal_offset.shape:
             raise ValueError("subgoal thresholds and subgoal bounds must have the same length")
         if self.subgoal_half_range.shape != self.subgoal_offset.shape:
@@ -111,10 +133,33 @@ class HACGoalEnv(gym.Env):
     subgoal_threshold: np.ndarray
     subgoal_offset: np.ndarray
     subgoal_half_range: np.ndarray
+    # The usual range of the state and of the end goal, which ``input_norm = "bounds"`` scales the
+    # networks' inputs by; an env that leaves them None gets offset 0 and half-range 1 (no scaling).
+    state_offset: np.ndarray | None = None
+    state_half_range: np.ndarray | None = None
+    goal_offset: np.ndarray | None = None
+    goal_half_range: np.ndarray | None = None
 
     def project_to_goal(self, state: np.ndarray) -> np.ndarray:
         """The end-goal part of a state (or of a batch of states, along the last axis)."""
         raise NotImplementedError
+
+    def set_input_bounds_from_subgoals(
+        self, subgoal_dim_of_state: Mapping[int, int], subgoal_dim_of_goal: Sequence[int]
+    ) -> None:
+        """Declare the state and end-goal ranges (what ``input_norm = "bounds"`` scales by) from the
+        subgoal bounds: state dimension i gets the range of subgoal dimension
+        ``subgoal_dim_of_state[i]`` (other state dimensions are left unscaled), end-goal dimension j
+        that of ``subgoal_dim_of_goal[j]``. Call it once the observation space and subgoal bounds
+        are set."""
+        state_dim = int(self.observation_space["observation"].shape[0])
+        self.state_offset, self.state_half_range = np.zeros(state_dim), np.ones(state_dim)
+        for i, j in subgoal_dim_of_state.items():
+            self.state_offset[i] = self.subgoal_offset[j]
+            self.state_half_range[i] = self.subgoal_half_range[j]
+        index = list(subgoal_dim_of_goal)
+        self.goal_offset = np.asarray(self.subgoal_offset, dtype=np.float64)[index]
+        self.goal_half_range = np.asarray(self.subgoal_half_range, dtype=np.float64)[index]
 
     def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
         """The subgoal part of a state (or of a batch of states, along the last axis)."""
@@ -149,6 +194,10 @@ class HACGoalEnv(gym.Env):
             subgoal_threshold=np.asarray(self.subgoal_threshold, dtype=np.float64),
             project_to_goal=self.project_to_goal,
             project_to_subgoal=self.project_to_subgoal,
+            state_offset=self.state_offset,
+            state_half_range=self.state_half_range,
+            goal_offset=self.goal_offset,
+            goal_half_range=self.goal_half_range,
         )
 
 

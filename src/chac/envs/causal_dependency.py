@@ -135,6 +135,9 @@ class CausalDependencyEnv(FetchGoalEnv):
         self.subgoal_threshold = np.full(2, THRESHOLD)
         self.subgoal_offset = TABLE_CENTRE.copy()
         self.subgoal_half_range = np.full(2, OBJECT_RANGE)
+        # The rod's and every object's xy lie on the table, the subgoal space; heights and speeds unscaled.
+        xy_dims = [self._index(name).start for name in ["rod", *names]]
+        self.set_input_bounds_from_subgoals({d + a: a for d in xy_dims for a in (0, 1)}, [0, 1])
 
     # --- the state and its layout -------------------------------------------------------------
     def _index(self, name: str) -> slice:

@@ -51,6 +51,7 @@ class FetchReacherEnv(FetchGoalEnv):
         self.subgoal_threshold = np.full(3, THRESHOLD)
         self.subgoal_offset = self.initial_gripper + GOAL_LIFT
         self.subgoal_half_range = np.full(3, GOAL_HALF_RANGE)
+        self.set_input_bounds_from_subgoals({0: 0, 1: 1, 2: 2}, [0, 1, 2])  # the fingers unscaled
 
     def state(self) -> np.ndarray:
         return np.concatenate([self.gripper_position(), self.finger_state()])

@@ -92,6 +92,7 @@ class PointFourRoomsEnv(HookedGoalEnv):
         self.subgoal_threshold = np.full(2, goal_threshold)
         self.subgoal_offset = np.zeros(2)
         self.subgoal_half_range = np.full(2, ARENA_HALF)
+        self.set_input_bounds_from_subgoals({0: 0, 1: 1}, [0, 1])
         self.position = np.zeros(2)
         self.goal = np.zeros(2)
         self.subgoals = []

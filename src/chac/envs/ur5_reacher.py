@@ -165,6 +165,7 @@ class UR5ReacherEnv(MujocoGoalEnv):
         self.subgoal_threshold = np.array([0.0873] * 3 + [2.0] * 3)
         self.subgoal_offset = np.zeros(6)
         self.subgoal_half_range = np.array([2 * math.pi] * 3 + [MAX_SUBGOAL_SPEED] * 3)
+        self.set_input_bounds_from_subgoals({i: i for i in range(6)}, [0, 1, 2])
 
     # --- HAC's view of the task -------------------------------------------------------------
     def project_to_goal(self, state: np.ndarray) -> np.ndarray:
