@@ -47,11 +47,20 @@ def _cell(values: list[float]) -> str:
     return f"{s.iqm:.2f} [{s.ci_low:.2f}, {s.ci_high:.2f}]"
 
 
-def task_runs(stem: str, folders: list[str]) -> tuple[dict[float, list[Run]], list[Run], int, dict]:
+VARIANTS: list[tuple[str, str]] = [
+    # (folder of experiments/ and of docs/results/ with a task's file and runs, label suffix)
+    ("reproduction", ""),
+    ("input_norm", ", inputs scaled (chac's, not the paper's)"),
+]
+
+
+def task_runs(
+    stem: str, folders: list[str], variant: str = "reproduction"
+) -> tuple[dict[float, list[Run]], list[Run], int, dict]:
     """The runs of a task's configurations that reached the budget (by eta), those that did not,
-    the budget in epochs, and the file's options."""
-    options, grid = load_sweep_file(ROOT / "experiments/reproduction" / f"{stem}.toml")
-    paths = [RESULTS / "reproduction" / stem, *(RESULTS / f for f in folders)]
+    the budget in epochs, and the file's options (experiments/<variant>/<stem>.toml)."""
+    options, grid = load_sweep_file(ROOT / "experiments" / variant / f"{stem}.toml")
+    paths = [RESULTS / variant / stem, *(RESULTS / f for f in (folders if variant == "reproduction" else []))]
     found = find_runs([p for p in paths if p.is_dir()]) if any(p.is_dir() for p in paths) else []
     epochs = int(options["epochs"])
     done: dict[float, list[Run]] = {eta: [] for eta in grid["eta"]}
@@ -61,6 +70,7 @@ def task_runs(stem: str, folders: list[str]) -> tuple[dict[float, list[Run]], li
         same = c.get("env") == options["env"] and float(c.get("eta", 0.5)) in done
         same = same and c.get("curiosity_norm", "history") == options.get("curiosity_norm", "history")
         same = same and int(c.get("train_episodes", 0)) == int(options["train_episodes"])
+        same = same and c.get("input_norm", "none") == options.get("input_norm", "none")
         if not same:
             continue
         if len(run.rows) >= epochs or run.stopped_early:  # an early stop: it had converged
@@ -78,11 +88,11 @@ def table() -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     in_progress = []
-    for stem, task, paper, folders in TASKS:
-        done, short, epochs, options = task_runs(stem, folders)
+    for stem, task, paper, folders, variant, suffix in _task_variants():
+        done, short, epochs, options = task_runs(stem, folders, variant)
         for eta, runs in done.items():
-            label = _label(eta)
-            figure = paper["hac" if eta == 1.0 else "chac"]
+            label = _label(eta) + suffix
+            figure = paper["hac" if eta == 1.0 else "chac"] if not suffix else "(not in the paper)"
             if not runs:
                 lines.append(f"| {task} | {label} | none yet | | | | | {figure} |")
                 continue
@@ -97,7 +107,7 @@ def table() -> str:
             )
         for r in sorted(short, key=lambda r: (-float(r.config.get("eta", 0.5)), _seed(r))):
             eta = float(r.config.get("eta", 0.5))
-            label = "HAC" if eta == 1.0 else f"CHAC eta {eta:g}"
+            label = ("HAC" if eta == 1.0 else f"CHAC eta {eta:g}") + suffix
             last = r.rows[-1]
             in_progress.append(
                 f"{task}, {label}, seed {_seed(r)}: {int(last['episodes']):,} episodes, "
@@ -116,9 +126,15 @@ def figures(out_dir: Path) -> list[Path]:
     from chac.plotting import plot_curves, save
 
     written, summary = [], []
-    for stem, task, _, folders in TASKS:
-        done, _, _, _ = task_runs(stem, folders)
-        groups = {_label(eta): runs for eta, runs in done.items() if runs}
+    by_task: dict[str, dict[str, list[Run]]] = {}
+    for stem, _task, _, folders, variant, suffix in _task_variants():
+        done, _, _, _ = task_runs(stem, folders, variant)
+        short_suffix = ", inputs scaled" if suffix else ""
+        by_task.setdefault(stem, {}).update(
+            {_label(eta) + short_suffix: runs for eta, runs in done.items() if runs}
+        )
+    for stem, task, _, _ in TASKS:
+        groups = by_task[stem]
         if not groups:
             continue
         fig = plot_curves(groups, title=f"{task}: test success over seeds")
@@ -140,6 +156,14 @@ def figures(out_dir: Path) -> list[Path]:
         fig.tight_layout()
         written.append(save(fig, out_dir / "results_summary.png"))
     return written
+
+
+def _task_variants():
+    """(stem, task, paper, folders, variant, label suffix) per task and each protocol file it has."""
+    for stem, task, paper, folders in TASKS:
+        for variant, suffix in VARIANTS:
+            if (ROOT / "experiments" / variant / f"{stem}.toml").is_file():
+                yield stem, task, paper, folders, variant, suffix
 
 
 def _label(eta: float) -> str:
