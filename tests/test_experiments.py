@@ -98,3 +98,18 @@ def test_the_readmes_real_run_factor_follows_from_the_committed_runs():
     assert len(factors) >= 6
     claim = f"took {min(factors):.1f} to {max(factors):.1f} times these figures"
     assert claim in (root / "README.md").read_text()
+
+
+INPUT_NORM = sorted((EXPERIMENTS / "input_norm").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", INPUT_NORM, ids=lambda p: p.stem)
+def test_an_input_norm_file_is_its_reproduction_file_with_scaled_inputs(path, tmp_path):
+    options, grid = load_sweep_file(path)
+    same_options, same_grid = load_sweep_file(EXPERIMENTS / "reproduction" / path.name)
+    assert options.pop("input_norm") == "bounds" and "input_norm" not in same_options
+    assert options == same_options
+    assert grid["eta"] == same_grid["eta"] and grid["seeds"] == same_grid["seeds"]
+    assert grid["sweep_dir"] == f"sweeps/input_norm/{path.stem}"
+    assert "NOT the paper's" in path.read_text()
+    assert all(c.input_norm == "bounds" for c in planned(path, tmp_path)[1])

@@ -365,7 +365,8 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
 
 def read_config_file(path: str | Path, tables: tuple[str, ...] = ()) -> tuple[dict[str, Any], dict[str, Any]]:
     """The options of a TOML file, and its tables named in ``tables`` (unchecked: their reader
-    checks them), e.g. a sweep file's ``[sweep]``; any other table is an error."""
+    checks them), e.g. a sweep file's ``[sweep]``; any other table is an error. When the options
+    were nested under ``[train]`` (a saved run's config.toml) the tables also hold ``train``."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -384,7 +385,7 @@ def read_config_file(path: str | Path, tables: tuple[str, ...] = ()) -> tuple[di
         others = sorted(set(raw) - {"train", "chac_version", "git_commit"})
         if others:
             raise ConfigError(f"config file {p}: unknown key or table {others[0]!r} beside [train]")
-        raw = raw["train"]
+        raw = extra["train"] = raw["train"]
     for key, value in raw.items():
         if isinstance(value, dict):
             allowed = ", ".join(f"[{t}]" for t in ("train", *tables))

@@ -17,7 +17,6 @@ import signal
 import sys
 import threading
 import time
-import tomllib
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -104,7 +103,7 @@ def load_sweep_file(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
     given: its eta and seed are the grid's to set.
     """
     options, tables = read_config_file(path, ("sweep",))
-    saved_run = isinstance(tomllib.loads(Path(path).read_text(encoding="utf-8")).get("train"), dict)
+    saved_run = "train" in tables
     for key in ("eta", "seed"):
         if key in options and not saved_run:
             example = "eta = [1, 0.5]" if key == "eta" else 'seeds = "0-6"'
