@@ -94,3 +94,38 @@ def test_the_results_table_matches_the_committed_runs():
     finally:
         sys.path.remove(str(ROOT / "experiments"))
     assert module.embedded(ROOT / "docs/results/README.md", "results") == module.table()
+
+
+def _curves(folder: Path) -> dict[int, list[tuple[int, float]]]:
+    """(episodes, test success) per epoch of each committed run in a folder, by seed."""
+    import csv
+    import tomllib
+
+    out = {}
+    for run in sorted(folder.iterdir()):
+        seed = tomllib.loads((run / "config.toml").read_text())["train"]["seed"]
+        with open(run / "progress.csv", newline="") as f:
+            out[seed] = [(int(r["episodes"]), float(r["test/success"])) for r in csv.DictReader(f)]
+    return out
+
+
+def test_the_input_scaling_section_holds_in_the_committed_runs():
+    """docs/results/README.md, "Input scaling": raw inputs collapse, scaled inputs learn for good."""
+    results = ROOT / "docs/results"
+    raw_fetch = _curves(results / "reproduction/fetch_reacher")
+    raw_fetch = {s: c for s, c in raw_fetch.items() if c}  # HAC runs only live in this folder
+    assert sorted(raw_fetch) == [0, 1, 2]
+    best = {s: max(c, key=lambda e: e[1]) for s, c in raw_fetch.items()}
+    assert {s: b[1] for s, b in best.items()} == {0: 0.08, 1: 0.60, 2: 0.28}
+    assert best[1][0] == best[2][0] == 100
+    assert {s: c[-1] for s, c in raw_fetch.items()} == {0: (2000, 0.08), 1: (2000, 0.0), 2: (2000, 0.0)}
+    for task in ("fetch_reacher", "arm_reacher"):
+        scaled = _curves(results / "input_norm" / task)
+        assert sorted(scaled) == [0, 1, 2], task
+        for curve in scaled.values():
+            assert next(ep for ep, success in curve if success >= 0.9) <= 200
+            assert curve[-1] == (500, 1.0)  # the early stop: 0.99 over 4 epochs
+    raw_arm = _curves(results / "reproduction/arm_reacher")
+    for seed, curve in raw_arm.items():
+        assert curve[1] == (200, 0.96) and all(success == 0.0 for _, success in curve[2:]), seed
+        assert len(curve[2:]) == 18
