@@ -77,7 +77,8 @@ def test_the_readmes_compute_table_follows_from_the_committed_measurement():
 
 
 def test_the_readmes_real_run_factor_follows_from_the_committed_runs():
-    """README: the committed runs took 1.3 to 2.5 times the measured s per episode."""
+    """README: the committed 2,000-episode runs took the stated range of times the measured s per
+    episode."""
     import csv
     import json
     import tomllib
