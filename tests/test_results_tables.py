@@ -133,7 +133,19 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert arm[1][1] == (200, 0.72) and collapses == [400, 900] and arm[1][-1] == (1500, 1.0)
     assert next(ep for ep, s in arm[1] if s == 1.0) == 600
     assert next(ep for ep, s in arm[2] if s == 1.0) == 400 and arm[2][-1] == (600, 1.0)
+    # Causal dependency, seed 0 of each: raw inputs fail at the top level, scaled ones learn.
+    import csv
+
+    raw_causal = results / "reproduction/causal_dependency/chac-CausalDependency-v0__hac__0/progress.csv"
+    with open(raw_causal, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 20 and float(rows[-1]["test/success"]) == 0.0
+    assert max(float(r["test/success"]) for r in rows) == 0.12
+    assert min(float(r["level0/subgoal_success"]) for r in rows[4:]) >= 0.96  # from episode 500
+    scaled_causal = _curves(results / "input_norm/causal_dependency")[0]
+    assert scaled_causal[4] == (500, 0.52) and scaled_causal[-1] == (2000, 0.88)
     # The README's summary of the same runs.
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "ends its 2,000 episodes at 0.00 to 0.08 test success on 3 of 3 seeds" in readme
     assert "(two of them had reached 0.60 and 0.28, then collapsed)" in readme
+    assert "HAC seed 0 ends at 0.00 with raw inputs and at 0.88 with scaled ones" in readme
