@@ -142,10 +142,14 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert len(rows) == 20 and float(rows[-1]["test/success"]) == 0.0
     assert max(float(r["test/success"]) for r in rows) == 0.12
     assert min(float(r["level0/subgoal_success"]) for r in rows[4:]) >= 0.96  # from episode 500
-    scaled_causal = _curves(results / "input_norm/causal_dependency")[0]
-    assert scaled_causal[4] == (500, 0.52) and scaled_causal[-1] == (2000, 0.88)
+    raw_causal = _curves(results / "reproduction/causal_dependency")
+    assert max(s for _, s in raw_causal[1][:15]) == 0.0 and raw_causal[1][-1] == (2000, 0.56)
+    scaled_causal = _curves(results / "input_norm/causal_dependency")
+    assert [next(ep for ep, s in scaled_causal[seed] if s >= 0.5) for seed in (0, 1)] == [500, 600]
+    assert [scaled_causal[seed][-1] for seed in (0, 1)] == [(2000, 0.88), (2000, 0.68)]
     # The README's summary of the same runs.
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "ends its 2,000 episodes at 0.00 to 0.08 test success on 3 of 3 seeds" in readme
     assert "(two of them had reached 0.60 and 0.28, then collapsed)" in readme
-    assert "HAC seed 0 ends at 0.00 with raw inputs and at 0.88 with scaled ones" in readme
+    assert "HAC with raw inputs ends at 0.00 and 0.56 (seeds 0 and 1" in readme
+    assert "with scaled inputs at 0.88 and 0.68" in readme
