@@ -47,10 +47,11 @@ def _cell(values: list[float]) -> str:
     return f"{s.iqm:.2f} [{s.ci_low:.2f}, {s.ci_high:.2f}]"
 
 
-VARIANTS: list[tuple[str, str]] = [
-    # (folder of experiments/ and of docs/results/ with a task's file and runs, label suffix)
-    ("reproduction", ""),
-    ("input_norm", ", inputs scaled (chac's, not the paper's)"),
+VARIANTS: list[tuple[str, str, str]] = [
+    # (folder of experiments/ and of docs/results/ with a task's file and runs, the table's label
+    # suffix, the figures' label suffix)
+    ("reproduction", "", ""),
+    ("input_norm", ", inputs scaled (chac's, not the paper's)", ", inputs scaled"),
 ]
 
 
@@ -88,7 +89,7 @@ def table() -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     in_progress = []
-    for stem, task, paper, folders, variant, suffix in _task_variants():
+    for stem, task, paper, folders, variant, suffix, _ in _task_variants():
         done, short, epochs, options = task_runs(stem, folders, variant)
         for eta, runs in done.items():
             label = _label(eta) + suffix
@@ -127,12 +128,10 @@ def figures(out_dir: Path) -> list[Path]:
 
     written, summary = [], []
     by_task: dict[str, dict[str, list[Run]]] = {}
-    for stem, _task, _, folders, variant, suffix in _task_variants():
+    for stem, _task, _, folders, variant, _, suffix in _task_variants():
         done, _, _, _ = task_runs(stem, folders, variant)
-        short_suffix = ", inputs scaled" if suffix else ""
-        by_task.setdefault(stem, {}).update(
-            {_label(eta) + short_suffix: runs for eta, runs in done.items() if runs}
-        )
+        groups = {_label(eta) + suffix: runs for eta, runs in done.items() if runs}
+        by_task.setdefault(stem, {}).update(groups)
     for stem, task, _, _ in TASKS:
         groups = by_task[stem]
         if not groups:
@@ -159,11 +158,12 @@ def figures(out_dir: Path) -> list[Path]:
 
 
 def _task_variants():
-    """(stem, task, paper, folders, variant, label suffix) per task and each protocol file it has."""
+    """(stem, task, paper, folders, variant, table suffix, figure suffix) per task and each protocol
+    file it has."""
     for stem, task, paper, folders in TASKS:
-        for variant, suffix in VARIANTS:
+        for variant, suffix, figure_suffix in VARIANTS:
             if (ROOT / "experiments" / variant / f"{stem}.toml").is_file():
-                yield stem, task, paper, folders, variant, suffix
+                yield stem, task, paper, folders, variant, suffix, figure_suffix
 
 
 def _label(eta: float) -> str:

@@ -98,22 +98,18 @@ def test_the_results_table_matches_the_committed_runs():
 
 def _curves(folder: Path) -> dict[int, list[tuple[int, float]]]:
     """(episodes, test success) per epoch of each committed run in a folder, by seed."""
-    import csv
-    import tomllib
+    from chac.results import find_runs
 
-    out = {}
-    for run in sorted(folder.iterdir()):
-        seed = tomllib.loads((run / "config.toml").read_text())["train"]["seed"]
-        with open(run / "progress.csv", newline="") as f:
-            out[seed] = [(int(r["episodes"]), float(r["test/success"])) for r in csv.DictReader(f)]
-    return out
+    return {
+        int(run.config["seed"]): [(int(r["episodes"]), r["test/success"]) for r in run.rows]
+        for run in find_runs([folder])
+    }
 
 
 def test_the_input_scaling_section_holds_in_the_committed_runs():
     """docs/results/README.md, "Input scaling": raw inputs collapse, scaled inputs learn for good."""
     results = ROOT / "docs/results"
     raw_fetch = _curves(results / "reproduction/fetch_reacher")
-    raw_fetch = {s: c for s, c in raw_fetch.items() if c}  # HAC runs only live in this folder
     assert sorted(raw_fetch) == [0, 1, 2]
     best = {s: max(c, key=lambda e: e[1]) for s, c in raw_fetch.items()}
     assert {s: b[1] for s, b in best.items()} == {0: 0.08, 1: 0.60, 2: 0.28}
@@ -133,15 +129,13 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert arm[1][1] == (200, 0.72) and collapses == [400, 900] and arm[1][-1] == (1500, 1.0)
     assert next(ep for ep, s in arm[1] if s == 1.0) == 600
     assert next(ep for ep, s in arm[2] if s == 1.0) == 400 and arm[2][-1] == (600, 1.0)
-    # Causal dependency, seed 0 of each: raw inputs fail at the top level, scaled ones learn.
-    import csv
+    # Causal dependency: raw inputs fail at the top level on seed 0, scaled ones learn.
+    from chac.results import load_run
 
-    raw_causal = results / "reproduction/causal_dependency/chac-CausalDependency-v0__hac__0/progress.csv"
-    with open(raw_causal, newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert len(rows) == 20 and float(rows[-1]["test/success"]) == 0.0
-    assert max(float(r["test/success"]) for r in rows) == 0.12
-    assert min(float(r["level0/subgoal_success"]) for r in rows[4:]) >= 0.96  # from episode 500
+    seed0 = load_run(results / "reproduction/causal_dependency/chac-CausalDependency-v0__hac__0")
+    assert len(seed0.rows) == 20 and seed0.rows[-1]["test/success"] == 0.0
+    assert max(seed0.column("test/success")) == 0.12
+    assert min(seed0.column("level0/subgoal_success")[4:]) >= 0.96  # from episode 500
     raw_causal = _curves(results / "reproduction/causal_dependency")
     assert max(s for _, s in raw_causal[1][:15]) == 0.0 and raw_causal[1][-1] == (2000, 0.56)
     scaled_causal = _curves(results / "input_norm/causal_dependency")

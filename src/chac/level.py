@@ -115,8 +115,10 @@ class Level:
 
         offset_t = torch.as_tensor(self.action_offset, dtype=torch.float32)
         half_t = torch.as_tensor(self.action_half_range, dtype=torch.float32)
+        if (state_bounds is None) != (goal_bounds is None):
+            raise ValueError("give both state_bounds and goal_bounds, or neither")
         action_bounds = (self.action_offset, self.action_half_range)
-        scaled = state_bounds is not None and goal_bounds is not None
+        scaled = state_bounds is not None
         actor_in = _concat_bounds(state_bounds, goal_bounds) if scaled else None
         critic_in = _concat_bounds(state_bounds, goal_bounds, action_bounds) if scaled else None
         model_in = _concat_bounds(state_bounds, action_bounds) if scaled else None
