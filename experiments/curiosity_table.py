@@ -3,6 +3,7 @@
     python experiments/curiosity_table.py docs/results/curiosity/point [--write|--check DOC]
     python experiments/curiosity_table.py docs/results/curiosity_signal.jsonl --write DOC
     python experiments/curiosity_table.py docs/results/curiosity/ant --runs [--write|--check DOC]
+    python experiments/curiosity_table.py docs/results/curiosity/ur5 [--write DOC] [--figure PNG]
 
 (DOC: docs/results/curiosity.md)
 
@@ -14,10 +15,12 @@ configurations that all end near 1), each as interquartile mean with its 95% boo
 median number of training episodes to the first epoch with test success >= 0.9, and the spread of
 r_c each level actually had (per-epoch std, p10 and p90 of r_c averaged over epochs and runs).
 
-Runs are cut at ``--epochs`` (for ``ant``: 5, the budget every configuration reached) so that
-every configuration is compared at the same number of episodes. With ``--check FILE`` it exits 1
-unless FILE holds exactly this table between the markers ``<!-- table:NAME -->`` and
-``<!-- /table -->`` (NAME is the folder's name); tests run this.
+Runs are cut at ``--epochs`` (for ``ant``: 5, the budget every configuration reached; for ``ur5``:
+10, the ablation's budget) so that every configuration is compared at the same number of episodes.
+A folder may borrow runs from the reproduction (:data:`SHARED`): UR5's HAC and CHAC ``history``
+cells are the reproduction's runs, whose configuration is the ablation's but for the epochs.
+With ``--check FILE`` it exits 1 unless FILE holds exactly this table between the markers
+``<!-- table:NAME -->`` and ``<!-- /table -->`` (NAME is the folder's name); tests run this.
 """
 
 from __future__ import annotations
@@ -59,18 +62,44 @@ def _key(run: Run) -> tuple[float, int, str]:
     return (eta, order, f"CHAC eta {eta:g}, {norm}")
 
 
-BUDGETS = {"ant": 5}
+BUDGETS = {"ant": 5, "ur5": 10}
 """Epochs each run is cut at, per folder (the common budget where runs went on further)."""
 
+SHARED = {"ur5": ["reproduction/ur5_reacher"]}
+"""Other folders (under docs/results) whose runs are also cells of a folder's ablation: the
+reproduction's UR5 runs (HAC and CHAC eta 0.5 ``history``, 20 epochs) have the ablation's
+configuration except for the number of epochs, so their first 10 epochs are those cells."""
 
-def table(folder: Path, max_epochs: int | None = None) -> str:
-    runs = find_runs([folder])
-    if not runs:
-        raise SystemExit(f"no runs under {folder}")
+
+TITLES = {"point": "Point four rooms", "ant": "Ant four rooms", "ur5": "UR5 reacher v1"}
+"""Figure titles per folder."""
+
+
+def ablation_runs(folder: Path, max_epochs: int | None = None) -> list[Run]:
+    """The runs of an ablation folder and of its :data:`SHARED` folders, each cut at the budget."""
+    folders = [folder] + [folder.parents[1] / extra for extra in SHARED.get(folder.name, [])]
+    runs = find_runs([f for f in folders if f.exists()])
     max_epochs = max_epochs or BUDGETS.get(folder.name)
     if max_epochs:
         for r in runs:
             del r.rows[max_epochs:]
+    return runs
+
+
+def figure(folder: Path, out: Path, max_epochs: int | None = None) -> Path:
+    """Test success over seeds per configuration (``chac plot``'s figure) of the cut runs."""
+    from chac.plotting import plot_curves, save
+
+    groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
+    for r in ablation_runs(folder, max_epochs):
+        groups[_key(r)].append(r)
+    labelled = {label: members for (_, _, label), members in sorted(groups.items())}
+    title = f"{TITLES.get(folder.name, folder.name)}: test success over seeds"
+    return save(plot_curves(labelled, title=title), out)
+
+
+def table(folder: Path, max_epochs: int | None = None) -> str:
+    runs = ablation_runs(folder, max_epochs)
     groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
     for r in runs:
         groups[_key(r)].append(r)
@@ -202,7 +231,10 @@ def main() -> int:
     parser.add_argument("--runs", action="store_true", help="one row per run (table NAME_runs)")
     parser.add_argument("--write", type=Path, default=None, help="put the table into this markdown file")
     parser.add_argument("--check", type=Path, default=None, help="a markdown file that must hold the table")
+    parser.add_argument("--figure", type=Path, default=None, help="draw the cut runs' curves here")
     args = parser.parse_args()
+    if args.figure is not None:
+        figure(args.folder, args.figure, args.epochs)
     if args.folder.suffix == ".jsonl":
         out = signal_table(args.folder)
         name = "signal"

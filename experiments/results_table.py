@@ -134,6 +134,9 @@ def figures(out_dir: Path) -> list[Path]:
     for stem, task, _, _ in TASKS:
         groups = by_task[stem]
         if not groups:
+            # A task whose runs were all taken out of the table (e.g. by a protocol change) keeps no
+            # figure of them.
+            (out_dir / f"results_{stem}.png").unlink(missing_ok=True)
             continue
         fig = plot_curves(groups, title=f"{task}: test success over seeds")
         written.append(save(fig, out_dir / f"results_{stem}.png"))

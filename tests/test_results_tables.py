@@ -39,6 +39,24 @@ def test_table_matches_the_committed_runs(name):
     assert module.embedded(DOC, name) == expected
 
 
+def test_the_runs_borrowed_from_the_reproduction_are_the_ablations_configuration():
+    # curiosity_table.SHARED: the reproduction's UR5 runs stand in for the ablation's HAC and
+    # history cells, which is only right if nothing but eta, the normaliser and the seed differ.
+    from chac.results import IGNORED_KEYS, find_runs
+
+    module = _table_module()
+    differing = IGNORED_KEYS | {"eta", "curiosity_norm"}
+    for name, extras in module.SHARED.items():
+        folder = ROOT / "docs/results/curiosity" / name
+        borrowed = find_runs([ROOT / "docs/results" / extra for extra in extras])
+        own = find_runs([folder]) if folder.exists() else []
+        configs = {
+            repr(sorted((k, v) for k, v in r.config.items() if k not in differing)) for r in borrowed + own
+        }
+        assert len(configs) == 1, f"{name}: the borrowed runs differ from the ablation's"
+        assert all(len(r.rows) >= module.BUDGETS[name] for r in borrowed)
+
+
 def test_the_signal_table_matches_the_committed_measurement():
     module = _table_module()
     assert module.embedded(DOC, "signal") == module.signal_table(ROOT / "docs/results/curiosity_signal.jsonl")
@@ -82,8 +100,7 @@ def test_frozen_gives_some_level_1_transitions_r_c_above_zero_and_history_never(
     assert len(history) == 10 and all(v <= 0 for v in history)
 
 
-def test_the_results_table_matches_the_committed_runs():
-    """docs/results/README.md's table of the paper's tasks, recomputed from the committed CSVs."""
+def _results_module():
     import sys
 
     sys.path.insert(0, str(ROOT / "experiments"))
@@ -93,7 +110,23 @@ def test_the_results_table_matches_the_committed_runs():
         spec.loader.exec_module(module)
     finally:
         sys.path.remove(str(ROOT / "experiments"))
+    return module
+
+
+def test_the_results_table_matches_the_committed_runs():
+    """docs/results/README.md's table of the paper's tasks, recomputed from the committed CSVs."""
+    module = _results_module()
     assert module.embedded(ROOT / "docs/results/README.md", "results") == module.table()
+
+
+def test_the_figures_are_drawn_per_task_with_runs_and_a_stale_one_is_removed(tmp_path):
+    module = _results_module()
+    for stem, *_ in module.TASKS:  # an old figure of every task: only tasks with runs get a new one
+        (tmp_path / f"results_{stem}.png").write_bytes(b"an old figure")
+    written = {p.name for p in module.figures(tmp_path)}
+    assert {"results_summary.png", "results_ur5_reacher.png", "results_fetch_reacher.png"} <= written
+    assert {p.name for p in tmp_path.iterdir()} == written
+    assert all(p.read_bytes() != b"an old figure" for p in tmp_path.iterdir())
 
 
 def _curves(folder: Path, eta: float = 1.0) -> dict[int, list[tuple[int, float]]]:
