@@ -239,3 +239,39 @@ def test_the_ur5_statements_hold_in_the_committed_runs():
     assert v0.config["env"] == "chac/UR5Reacher-v0"
     v0_success = dict(zip(v0.column("episodes"), v0.column("test/success"), strict=True))
     assert max(s for e, s in v0_success.items() if e <= 700) == 0.0 and v0_success[2000] == 0.16
+
+
+def test_the_ur5_chac_statements_hold_in_the_committed_runs():
+    """docs/results/README.md, UR5 reacher: CHAC eta 0.5 seed 0 beside HAC, and the swings."""
+    from chac.results import find_runs, load_run
+
+    folder = ROOT / "docs/results/reproduction/ur5_reacher"
+    chac = load_run(folder / "chac-UR5Reacher-v1__chac-eta0.5__0")
+    assert chac.config["env"] == "chac/UR5Reacher-v1" and chac.config["curiosity_norm"] == "history"
+    success = dict(zip(chac.column("episodes"), chac.column("test/success"), strict=True))
+    assert max(s for e, s in success.items() if e <= 500) == 0.08
+    assert [success[e] for e in (600, 900, 1300, 1400, 2000)] == [0.48, 0.52, 0.92, 0.96, 0.76]
+    later = [s for e, s in success.items() if e > 1400]
+    assert min(later) == 0.52 and max(later) == 0.88
+    runs = find_runs([folder])
+    assert max(max(r.column("test/success")) for r in runs) == 0.96
+
+    def first(run, level):
+        return next(int(e) for e, s in zip(run.column("episodes"), run.column("test/success"), strict=True)
+                    if s >= level)
+
+    assert (first(chac, 0.5), first(chac, 0.8)) == (900, 1300)
+    hac = [load_run(folder / f"chac-UR5Reacher-v1__hac__{seed}") for seed in (0, 1)]
+    assert [first(r, 0.5) for r in hac] == [600, 700] and [first(r, 0.8) for r in hac] == [900, 800]
+    for i in range(3):
+        assert max(chac.column(f"level{i}/curiosity_p90")) < -0.99
+    hac2 = load_run(folder / "chac-UR5Reacher-v1__hac__2")
+    success2 = dict(zip(hac2.column("episodes"), hac2.column("test/success"), strict=True))
+    assert max(s for e, s in success2.items() if e <= 600) == 0.04 and len(hac2.rows) >= 10
+    assert [success2[e] for e in (700, 1000)] == [0.32, 0.60]
+    # The largest change of test success between neighbouring epochs of one run: HAC seed 1.
+    swings = {}
+    for r in runs:
+        curve = r.column("test/success")
+        swings[r.path.name] = max(abs(a - b) for a, b in zip(curve, curve[1:], strict=False))
+    assert round(max(swings.values()), 2) == 0.68 and max(swings, key=swings.get).endswith("hac__1")
