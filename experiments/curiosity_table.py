@@ -75,10 +75,18 @@ TITLES = {"point": "Point four rooms", "ant": "Ant four rooms", "ur5": "UR5 reac
 """Figure titles per folder."""
 
 
+RESULTS = Path(__file__).resolve().parents[1] / "docs/results"
+
+
+def _folders(folder: Path) -> list[Path]:
+    """An ablation folder and its :data:`SHARED` folders, those that exist."""
+    folders = [folder] + [RESULTS / extra for extra in SHARED.get(folder.name, [])]
+    return [f for f in folders if f.exists()] or [folder]
+
+
 def ablation_runs(folder: Path, max_epochs: int | None = None) -> list[Run]:
     """The runs of an ablation folder and of its :data:`SHARED` folders, each cut at the budget."""
-    folders = [folder] + [folder.parents[1] / extra for extra in SHARED.get(folder.name, [])]
-    runs = find_runs([f for f in folders if f.exists()])
+    runs = find_runs(_folders(folder))
     max_epochs = max_epochs or BUDGETS.get(folder.name)
     if max_epochs:
         for r in runs:
@@ -156,7 +164,7 @@ RUN_POINTS = (500, 1000, 1500, 2000)
 def runs_table(folder: Path) -> str:
     """Each run's test success at :data:`RUN_POINTS` episodes, and its last epoch (uncut: the runs
     that went on past the folder's budget)."""
-    runs = sorted(find_runs([folder]), key=lambda r: (_key(r), int(r.config.get("seed", 0))))
+    runs = sorted(find_runs(_folders(folder)), key=lambda r: (_key(r), int(r.config.get("seed", 0))))
     if not runs:
         raise SystemExit(f"no runs under {folder}")
     head = " | ".join(f"{p:,}" for p in RUN_POINTS)

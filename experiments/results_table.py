@@ -132,7 +132,7 @@ def figures(out_dir: Path) -> list[Path]:
         groups = {_label(eta) + suffix: runs for eta, runs in done.items() if runs}
         by_task.setdefault(stem, {}).update(groups)
     for stem, task, _, _ in TASKS:
-        groups = by_task[stem]
+        groups = by_task.get(stem, {})
         if not groups:
             # A task whose runs were all taken out of the table (e.g. by a protocol change) keeps no
             # figure of them.

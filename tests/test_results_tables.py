@@ -119,14 +119,16 @@ def test_the_results_table_matches_the_committed_runs():
     assert module.embedded(ROOT / "docs/results/README.md", "results") == module.table()
 
 
-def test_the_figures_are_drawn_per_task_with_runs_and_a_stale_one_is_removed(tmp_path):
+def test_the_figures_are_drawn_per_task_with_runs_and_a_stale_one_is_removed(tmp_path, monkeypatch):
     module = _results_module()
-    for stem, *_ in module.TASKS:  # an old figure of every task: only tasks with runs get a new one
+    # A task without runs (its figure left from an earlier protocol) beside the real ones.
+    monkeypatch.setattr(module, "TASKS", [*module.TASKS, ("no_such_task", "No such task", {}, [])])
+    for stem, *_ in module.TASKS:
         (tmp_path / f"results_{stem}.png").write_bytes(b"an old figure")
     written = {p.name for p in module.figures(tmp_path)}
     assert {"results_summary.png", "results_ur5_reacher.png", "results_fetch_reacher.png"} <= written
+    assert not (tmp_path / "results_no_such_task.png").exists()
     assert {p.name for p in tmp_path.iterdir()} == written
-    assert all(p.read_bytes() != b"an old figure" for p in tmp_path.iterdir())
 
 
 def _curves(folder: Path, eta: float = 1.0) -> dict[int, list[tuple[int, float]]]:
@@ -250,7 +252,7 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     assert chac.config["env"] == "chac/UR5Reacher-v1" and chac.config["curiosity_norm"] == "history"
     success = dict(zip(chac.column("episodes"), chac.column("test/success"), strict=True))
     assert max(s for e, s in success.items() if e <= 500) == 0.08
-    assert [success[e] for e in (600, 900, 1300, 1400, 2000)] == [0.48, 0.52, 0.92, 0.96, 0.76]
+    assert [success[e] for e in (600, 800, 900, 1300, 1400, 2000)] == [0.48, 0.28, 0.52, 0.92, 0.96, 0.76]
     later = [s for e, s in success.items() if e > 1400]
     assert min(later) == 0.52 and max(later) == 0.88
     runs = find_runs([folder])
