@@ -277,3 +277,18 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
         curve = r.column("test/success")
         swings[r.path.name] = max(abs(a - b) for a, b in zip(curve, curve[1:], strict=False))
     assert round(max(swings.values()), 2) == 0.68 and max(swings, key=swings.get).endswith("hac__1")
+
+
+def test_the_readmes_ur5_seconds_per_episode_are_the_committed_runs():
+    """README, "Reproducing the paper": the wall time per training episode of the UR5 v1 runs that
+    reached 2,000 episodes."""
+    from chac.results import find_runs
+
+    per_episode = {1.0: [], 0.5: []}
+    for run in find_runs([ROOT / "docs/results/reproduction/ur5_reacher"]):
+        if run.rows[-1]["episodes"] == 2000:
+            per_episode[float(run.config["eta"])].append(run.rows[-1]["wall_time"] / 2000)
+    hac = " and ".join(f"{v:.1f}" for v in sorted(per_episode[1.0]))
+    chac = " and ".join(f"{v:.1f}" for v in sorted(per_episode[0.5]))
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert f"UR5 (v1) HAC {hac} s, CHAC {chac} s;" in readme
