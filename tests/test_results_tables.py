@@ -271,6 +271,11 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     success2 = dict(zip(hac2.column("episodes"), hac2.column("test/success"), strict=True))
     assert max(s for e, s in success2.items() if e <= 600) == 0.04 and len(hac2.rows) >= 10
     assert [success2[e] for e in (700, 1000)] == [0.32, 0.60]
+    later = {seed: load_run(folder / f"chac-UR5Reacher-v1__chac-eta0.5__{seed}") for seed in (1, 2)}
+    assert [r.rows[9]["test/success"] for r in later.values()] == [0.84, 0.88]  # epoch 10: 1,000 episodes
+    assert all(r.rows[9]["episodes"] == 1000 for r in later.values())
+    assert [first(r, 0.5) for r in [*hac, hac2]] == [600, 700, 1000]
+    assert [first(r, 0.5) for r in [chac, *later.values()]] == [900, 800, 600]
     # The largest change of test success between neighbouring epochs of one run: HAC seed 1.
     swings = {}
     for r in runs:
