@@ -12,7 +12,8 @@ training episodes and env steps per run (the mean), core-hours (the runs' wall t
 core each, up to the budget's last epoch), the final test success (the last epoch's) and the mean
 test success over all epochs of the common budget (the area under the curve, which separates
 configurations that all end near 1), each as interquartile mean with its 95% bootstrap CI, the
-median number of training episodes to the first epoch with test success >= 0.9, and the spread of
+median number of training episodes to the first epoch with test success >= 0.9 (UR5: 0.5, which
+every configuration reaches within its budget; :data:`REACH`), and the spread of
 r_c each level actually had (per-epoch std, p10 and p90 of r_c averaged over epochs and runs).
 
 Runs are cut at ``--epochs`` (for ``ant``: 5, the budget every configuration reached; for ``ur5``:
@@ -71,6 +72,9 @@ reproduction's UR5 runs (HAC and CHAC eta 0.5 ``history``, 20 epochs) have the a
 configuration except for the number of epochs, so their first 10 epochs are those cells."""
 
 
+REACH = {"ur5": 0.5}
+"""The test success whose first epoch the table reports, per folder (default 0.9)."""
+
 TITLES = {"point": "Point four rooms", "ant": "Ant four rooms", "ur5": "UR5 reacher v1"}
 """Figure titles per folder."""
 
@@ -108,6 +112,7 @@ def figure(folder: Path, out: Path, max_epochs: int | None = None) -> Path:
 
 def table(folder: Path, max_epochs: int | None = None) -> str:
     runs = ablation_runs(folder, max_epochs)
+    reach = REACH.get(folder.name, 0.9)
     groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
     for r in runs:
         groups[_key(r)].append(r)
@@ -117,7 +122,7 @@ def table(folder: Path, max_epochs: int | None = None) -> str:
     levels = int(runs[0].config.get("levels", 2))
     lines = [
         "| configuration | runs | episodes | env steps | core-hours | final test success "
-        "| mean test success | episodes to 0.9 | r_c std | r_c p10 / p90 |",
+        f"| mean test success | episodes to {reach:g} | r_c std | r_c p10 / p90 |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (_, _, label), members in sorted(groups.items()):
@@ -128,12 +133,11 @@ def table(folder: Path, max_epochs: int | None = None) -> str:
             carry = values[-1] if r.stopped_early else math.nan
             values += [carry] * (epochs - len(values))
             curve.append(float(np.mean(values)))
-        to_09 = [_episodes_to(r, 0.9) for r in members]
-        median_09 = float(np.median(to_09))
-        reached = sum(math.isfinite(v) for v in to_09)
-        to_cell = f"{median_09:.0f} ({reached}/{len(members)} reached)" if math.isfinite(median_09) else (
-            f"- ({reached}/{len(members)} reached)"
-        )
+        to_reach = [_episodes_to(r, reach) for r in members]
+        median_reach = float(np.median(to_reach))
+        reached = sum(math.isfinite(v) for v in to_reach)
+        median_cell = f"{median_reach:.0f}" if math.isfinite(median_reach) else "-"
+        to_cell = f"{median_cell} ({reached}/{len(members)} reached)"
         spread_std, spread_q = [], []
         for i in range(levels):
             col = f"level{i}/curiosity_std"
