@@ -26,7 +26,7 @@ def _tables() -> list[str]:
 
 
 def test_the_doc_has_the_ablation_tables():
-    assert {"signal", "point", "ant"} <= set(_tables())
+    assert {"signal", "point", "ant", "ur5"} <= set(_tables())
 
 
 @pytest.mark.parametrize("name", [t for t in _tables() if t != "signal"])
