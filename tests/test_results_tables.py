@@ -297,3 +297,26 @@ def test_the_readmes_ur5_seconds_per_episode_are_the_committed_runs():
     chac = " and ".join(f"{v:.1f}" for v in sorted(per_episode[0.5]))
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert f"UR5 (v1) HAC {hac} s, CHAC {chac} s;" in readme
+
+
+def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
+    """docs/results/curiosity.md, section 4: what the UR5 ablation's runs show at 1,000 episodes."""
+    from chac.results import load_run
+
+    module = _table_module()
+    runs = module.ablation_runs(ROOT / "docs/results/curiosity/ur5")
+    assert all(len(r.rows) == 10 and r.rows[-1]["episodes"] == 1000 for r in runs)
+
+    def first(run, level=0.5):
+        return next((int(row["episodes"]) for row in run.rows if row["test/success"] >= level), None)
+
+    by = {(module._key(r)[2], int(r.config["seed"])): r for r in runs}
+    assert [first(by["HAC (eta 1)", s]) for s in (0, 1, 2)] == [600, 700, 1000]
+    assert [first(by["CHAC eta 0.5, history", s]) for s in (0, 1, 2)] == [900, 800, 600]
+    window1 = by["CHAC eta 0.5, window", 1]
+    assert first(window1) == 800 and window1.rows[-1]["test/success"] == 0.60
+    assert by["HAC (eta 1)", 2].rows[-1]["test/success"] == 0.60
+    window0 = load_run(ROOT / "docs/results/curiosity/ur5/chac-UR5Reacher-v1__chac-eta0.5-window__0")
+    success, subgoals = window0.column("test/success"), window0.column("level0/subgoal_success")
+    assert success[4] == 0.36 and round(subgoals[4], 2) == 0.54  # epoch 5: 500 episodes
+    assert success[5:] == [0.0] * 5 and subgoals[5:] == [0.0] * 5
