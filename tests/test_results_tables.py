@@ -320,3 +320,21 @@ def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
     success, subgoals = window0.column("test/success"), window0.column("level0/subgoal_success")
     assert success[4] == 0.36 and round(subgoals[4], 2) == 0.54  # epoch 5: 500 episodes
     assert success[5:] == [0.0] * 5 and subgoals[5:] == [0.0] * 5
+    assert [first(by["CHAC eta 0.5, window", s]) for s in (1, 2)] == [800, 600]
+    assert [by["CHAC eta 0.5, window", s].rows[-1]["test/success"] for s in (1, 2)] == [0.60, 0.88]
+    # rank, seed 0: the slowest rise; mean test success over the epochs below every HAC/history seed's.
+    rank = by["CHAC eta 0.5, rank", 0]
+    curve = rank.column("test/success")
+    assert max(curve[:9]) == 0.16 and curve[9] == 0.40
+
+    def mean(run):
+        return round(sum(run.column("test/success")) / len(run.rows), 2)
+
+    others = [mean(r) for (label, _), r in by.items() if label in ("HAC (eta 1)", "CHAC eta 0.5, history")]
+    assert mean(rank) == 0.08 and (min(others), max(others)) == (0.17, 0.46)
+    assert mean(window0) == 0.08
+    for i in range(3):
+        assert round(sum(rank.column(f"level{i}/curiosity_std")) / 10, 2) == 0.29
+    # Compute: the ten runs' wall time, one core each.
+    hours = sum(r.rows[-1]["wall_time"] for r in runs) / 3600
+    assert len(runs) == 10 and round(hours, 2) == 5.78
