@@ -49,7 +49,7 @@ def test_the_runs_borrowed_from_the_reproduction_are_the_ablations_configuration
     for name, extras in module.SHARED.items():
         folder = ROOT / "docs/results/curiosity" / name
         borrowed = find_runs([ROOT / "docs/results" / extra for extra in extras])
-        own = find_runs([folder]) if folder.exists() else []
+        own = find_runs([folder])  # the ablation's own runs, which the borrowed ones must match
         configs = {
             repr(sorted((k, v) for k, v in r.config.items() if k not in differing)) for r in borrowed + own
         }
