@@ -98,14 +98,20 @@ def ablation_runs(folder: Path, max_epochs: int | None = None) -> list[Run]:
     return runs
 
 
+def _by_configuration(runs: list[Run]) -> list[tuple[tuple[float, int, str], list[Run]]]:
+    """The runs grouped by :func:`_key`, HAC first, then by eta and normaliser."""
+    groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[_key(r)].append(r)
+    return sorted(groups.items())
+
+
 def figure(folder: Path, out: Path, max_epochs: int | None = None) -> Path:
     """Test success over seeds per configuration (``chac plot``'s figure) of the cut runs."""
     from chac.plotting import plot_curves, save
 
-    groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
-    for r in ablation_runs(folder, max_epochs):
-        groups[_key(r)].append(r)
-    labelled = {label: members for (_, _, label), members in sorted(groups.items())}
+    groups = _by_configuration(ablation_runs(folder, max_epochs))
+    labelled = {label: members for (_, _, label), members in groups}
     title = f"{TITLES.get(folder.name, folder.name)}: test success over seeds"
     return save(plot_curves(labelled, title=title), out)
 
@@ -113,9 +119,6 @@ def figure(folder: Path, out: Path, max_epochs: int | None = None) -> Path:
 def table(folder: Path, max_epochs: int | None = None) -> str:
     runs = ablation_runs(folder, max_epochs)
     reach = REACH.get(folder.name, 0.9)
-    groups: dict[tuple[float, int, str], list[Run]] = defaultdict(list)
-    for r in runs:
-        groups[_key(r)].append(r)
     # The common budget: the most epochs any run of the folder has; a run that ended by the early
     # stop is carried at its last value over the rest (as chac plot does).
     epochs = max(len(r.rows) for r in runs)
@@ -125,7 +128,7 @@ def table(folder: Path, max_epochs: int | None = None) -> str:
         f"| mean test success | episodes to {reach:g} | r_c std | r_c p10 / p90 |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (_, _, label), members in sorted(groups.items()):
+    for (_, _, label), members in _by_configuration(runs):
         final = [r.rows[-1]["test/success"] for r in members]
         curve = []
         for r in members:

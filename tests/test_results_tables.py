@@ -131,6 +131,10 @@ def test_the_figures_are_drawn_per_task_with_runs_and_a_stale_one_is_removed(tmp
     assert {p.name for p in tmp_path.iterdir()} == written
 
 
+def _success_by_episode(run) -> dict[float, float]:
+    return dict(zip(run.column("episodes"), run.column("test/success"), strict=True))
+
+
 def _curves(folder: Path, eta: float = 1.0) -> dict[int, list[tuple[int, float]]]:
     """(episodes, test success) per epoch of each committed run of ``eta`` in a folder, by seed."""
     from chac.results import find_runs
@@ -223,7 +227,7 @@ def test_the_ur5_statements_hold_in_the_committed_runs():
     results = ROOT / "docs/results"
     v1 = load_run(results / "reproduction/ur5_reacher/chac-UR5Reacher-v1__hac__0")
     assert v1.config["env"] == "chac/UR5Reacher-v1" and len(v1.rows) == 20
-    success = dict(zip(v1.column("episodes"), v1.column("test/success"), strict=True))
+    success = _success_by_episode(v1)
     assert [success[e] for e in (400, 700, 900, 1000, 1100, 2000)] == [0.24, 0.76, 0.84, 0.84, 0.92, 0.92]
     assert max(success.values()) == 0.92 and max(s for e, s in success.items() if e < 400) == 0.0
     later = [s for e, s in success.items() if e > 1100]
@@ -232,14 +236,14 @@ def test_the_ur5_statements_hold_in_the_committed_runs():
     assert round(min(subgoals), 2) == 0.78 and round(max(subgoals), 2) == 0.92
     assert round(v1.rows[-1]["wall_time"] / 3600, 2) == 0.53
     seed1 = load_run(results / "reproduction/ur5_reacher/chac-UR5Reacher-v1__hac__1")
-    success1 = dict(zip(seed1.column("episodes"), seed1.column("test/success"), strict=True))
+    success1 = _success_by_episode(seed1)
     assert [success1[e] for e in (400, 800, 1200, 1600)] == [0.24, 0.80, 0.12, 0.88]
     assert [success1[e] for e in (1800, 1900, 2000)] == [0.0] * 3
     late = seed1.column("level0/subgoal_success")[17:]
     assert round(min(late), 2) == 0.31 and round(max(late), 2) == 0.76
     (v0,) = find_runs([results / "curiosity/ur5_pilot"])
     assert v0.config["env"] == "chac/UR5Reacher-v0"
-    v0_success = dict(zip(v0.column("episodes"), v0.column("test/success"), strict=True))
+    v0_success = _success_by_episode(v0)
     assert max(s for e, s in v0_success.items() if e <= 700) == 0.0 and v0_success[2000] == 0.16
 
 
@@ -250,7 +254,7 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     folder = ROOT / "docs/results/reproduction/ur5_reacher"
     chac = load_run(folder / "chac-UR5Reacher-v1__chac-eta0.5__0")
     assert chac.config["env"] == "chac/UR5Reacher-v1" and chac.config["curiosity_norm"] == "history"
-    success = dict(zip(chac.column("episodes"), chac.column("test/success"), strict=True))
+    success = _success_by_episode(chac)
     assert max(s for e, s in success.items() if e <= 500) == 0.08
     assert [success[e] for e in (600, 800, 900, 1300, 1400, 2000)] == [0.48, 0.28, 0.52, 0.92, 0.96, 0.76]
     later = [s for e, s in success.items() if e > 1400]
@@ -258,9 +262,7 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     runs = find_runs([folder])
     assert max(max(r.column("test/success")) for r in runs) == 0.96
 
-    def first(run, level):
-        return next(int(e) for e, s in zip(run.column("episodes"), run.column("test/success"), strict=True)
-                    if s >= level)
+    first = _table_module()._episodes_to  # the table's own "episodes to" (inf if never)
 
     assert (first(chac, 0.5), first(chac, 0.8)) == (900, 1300)
     hac = [load_run(folder / f"chac-UR5Reacher-v1__hac__{seed}") for seed in (0, 1)]
@@ -268,7 +270,7 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     for i in range(3):
         assert max(chac.column(f"level{i}/curiosity_p90")) < -0.99
     hac2 = load_run(folder / "chac-UR5Reacher-v1__hac__2")
-    success2 = dict(zip(hac2.column("episodes"), hac2.column("test/success"), strict=True))
+    success2 = _success_by_episode(hac2)
     assert max(s for e, s in success2.items() if e <= 600) == 0.04 and len(hac2.rows) >= 10
     assert [success2[e] for e in (700, 1000)] == [0.32, 0.60]
     later = {seed: load_run(folder / f"chac-UR5Reacher-v1__chac-eta0.5__{seed}") for seed in (1, 2)}
@@ -307,8 +309,8 @@ def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
     runs = module.ablation_runs(ROOT / "docs/results/curiosity/ur5")
     assert all(len(r.rows) == 10 and r.rows[-1]["episodes"] == 1000 for r in runs)
 
-    def first(run, level=0.5):
-        return next((int(row["episodes"]) for row in run.rows if row["test/success"] >= level), None)
+    def first(run):
+        return module._episodes_to(run, 0.5)
 
     by = {(module._key(r)[2], int(r.config["seed"])): r for r in runs}
     assert [first(by["HAC (eta 1)", s]) for s in (0, 1, 2)] == [600, 700, 1000]
