@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from chac.errors import ConfigError
 from chac.results import Run, find_runs
 from chac.stats import summarise
 
@@ -171,9 +172,8 @@ RUN_POINTS = (500, 1000, 1500, 2000)
 def runs_table(folder: Path) -> str:
     """Each run's test success at :data:`RUN_POINTS` episodes, and its last epoch (uncut: the runs
     that went on past the folder's budget)."""
+    # find_runs raises ConfigError for a folder with no run; the script's entry point prints it.
     runs = sorted(find_runs(_folders(folder)), key=lambda r: (_key(r), int(r.config.get("seed", 0))))
-    if not runs:
-        raise SystemExit(f"no runs under {folder}")
     head = " | ".join(f"{p:,}" for p in RUN_POINTS)
     lines = [
         f"| configuration | seed | {head} | last epoch: episodes, test success | core-hours |",
@@ -248,6 +248,8 @@ def main() -> int:
     parser.add_argument("--check", type=Path, default=None, help="a markdown file that must hold the table")
     parser.add_argument("--figure", type=Path, default=None, help="draw the cut runs' curves here")
     args = parser.parse_args()
+    if args.figure is not None and args.folder.suffix == ".jsonl":
+        parser.error("--figure draws runs' curves: give a folder of runs, not the signal's .jsonl")
     if args.figure is not None:
         figure(args.folder, args.figure, args.epochs)
     if args.folder.suffix == ".jsonl":
@@ -272,4 +274,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except ConfigError as e:  # no runs, or no such folder: one line, not a traceback
+        raise SystemExit(f"curiosity_table.py: {e}") from None

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import chac.envs  # noqa: F401  (registers the ids)
+from chac.envs import make_env
 from chac.envs.base import HookedGoalEnv
 from chac.envs.coppelia_reacher import SimulatorUnreachableError
 
@@ -26,7 +27,7 @@ _ENVS: dict[str, gym.Env] = {}
 def env_of(env_id: str) -> gym.Env:
     if env_id not in _ENVS:
         try:
-            _ENVS[env_id] = gym.make(env_id).unwrapped
+            _ENVS[env_id] = make_env(env_id).unwrapped
         except SimulatorUnreachableError as e:  # CoppeliaReacher with no CoppeliaSim running
             pytest.skip(str(e))
     return _ENVS[env_id]

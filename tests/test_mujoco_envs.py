@@ -431,12 +431,10 @@ def test_an_env_left_open_exits_without_a_gl_traceback():
 def test_no_robot_part_has_a_subgoal_markers_colour(env_id):
     """Markers must be told apart from the robot in every frame (the UR5's blue links once looked
     like level 0's subgoal)."""
-    import gymnasium as gym
-
     from chac.envs.base import SUBGOAL_RGB
 
     try:
-        model = gym.make(env_id).unwrapped.model
+        model = make_env(env_id).unwrapped.model
     except ConfigError as e:  # the Fetch envs need gymnasium-robotics' model files
         pytest.skip(str(e))
     colours = [model.geom_rgba[model.geom_rgba[:, 3] > 0, :3], model.mat_rgba[:, :3]]
@@ -448,10 +446,8 @@ def test_no_robot_part_has_a_subgoal_markers_colour(env_id):
 
 @pytest.mark.parametrize("env_id", ["chac/FetchReacher-v0", "chac/CausalDependency-v0"])
 def test_the_fetch_mocap_crosshair_is_not_drawn(env_id):
-    import gymnasium as gym
-
     try:
-        model = gym.make(env_id).unwrapped.model
+        model = make_env(env_id).unwrapped.model
     except ConfigError as e:  # the Fetch envs need gymnasium-robotics' model files
         pytest.skip(str(e))
     crosshair = model.body_mocapid[model.geom_bodyid] >= 0
