@@ -194,6 +194,60 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert "with scaled inputs at 0.88, 0.68 and 1.00" in readme
 
 
+def test_the_fetch_collapse_paragraph_holds_in_the_committed_runs():
+    """docs/results/README.md, Fetch reacher with raw inputs: how each seed's level 0 collapsed."""
+    from chac.results import load_run
+
+    results = ROOT / "docs/results"
+    doc = " ".join((results / "README.md").read_text().split())
+    folder = results / "reproduction/fetch_reacher"
+    runs = {s: load_run(folder / f"chac-FetchReacher-v0__hac__{s}") for s in range(3)}
+    success = {s: _success_by_episode(r) for s, r in runs.items()}
+    loss = {s: [round(x, 2) for x in r.column("level0/critic_loss")] for s, r in runs.items()}
+    level0 = {s: r.column("level0/subgoal_success") for s, r in runs.items()}
+    assert max(v for ep, v in success[2].items() if ep >= 200) == 0.0
+    assert success[1][400] == 0.40 and level0[1][3] > 0.99
+    assert {v for ep, v in success[1].items() if 600 <= ep <= 800} == {0.04}
+    assert max(v for ep, v in success[1].items() if ep >= 900) == 0.0
+    assert max(level0[0]) <= 0.02 and max(success[0].values()) == 0.08
+    assert [max(loss[s]) for s in (1, 2)] == [3.37, 3.18]  # "a peak of 3.2 to 3.4"
+    assert loss[0][0] == 0.85 and min(loss[0][1:]) >= 20 and max(loss[0][1:]) <= 25.2
+    q_end = {s: r.rows[-1]["level0/q_mean"] for s, r in runs.items()}
+    assert q_end[0] == -10.0 and all(-6.2 < q_end[s] < -5.9 for s in (1, 2))
+    assert "seed 1 after a second rise (0.40 at 400) to 0.04 from 600 and 0.00 from 900" in doc
+    assert "peak of 3.2 to 3.4; seed 0: from 0.85 to 20 to 25 in its second epoch" in doc
+    assert "for good on Fetch (seeds 1 and 2; seed 0's level 0 never learned)" in doc
+    # The arm twin's seed 0, at its best epoch, reached 0.93 of its level-0 test subgoals.
+    arm0 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__hac__0")
+    assert round(arm0.column("level0/subgoal_success")[1], 2) == 0.93 and "(0.93 at 200 episodes)" in doc
+
+
+def test_the_ant_four_rooms_prose_holds_in_the_committed_runs():
+    """curiosity.md section 3 (which run reached what by 500 and 600 episodes) and the README's wall
+    time per episode of the earlier Ant four rooms runs."""
+    import csv
+
+    from chac.results import find_runs
+
+    results = ROOT / "docs/results"
+    runs = {(r.config.get("curiosity_norm", "history") if float(r.config["eta"]) < 1 else "hac",
+             int(r.config["seed"])): r for r in find_runs([results / "curiosity/ant"])}
+    at_500 = {key: max(v for ep, v in _success_by_episode(r).items() if ep <= 500) for key, r in runs.items()}
+    assert max(at_500.values()) == at_500["history", 1] == 0.08
+    assert _success_by_episode(runs["history", 1])[600] == 0.16
+    assert [key for key, r in runs.items() if len(r.rows) <= 5] == [("window", 0)]  # all others went on
+    text = " ".join(DOC.read_text().split())
+    assert "at most 0.08 for any run (CHAC `history`, seed 1)" in text
+    assert "every run but `window` seed 0 went on past 500" in text
+    per_episode = []
+    for f in sorted(results.glob("ant_four_rooms__*.csv")):
+        last = list(csv.DictReader(f.open()))[-1]
+        per_episode.append(float(last["wall_time"]) / float(last["episodes"]))
+    assert round(min(per_episode), 1) == 1.4 and round(max(per_episode), 1) == 2.3
+    readme = " ".join((results / "README.md").read_text().split())
+    assert "(1.4 to 2.3 s of wall time per training episode)" in readme
+
+
 def test_the_chac_rows_with_scaled_inputs_hold_in_the_committed_runs():
     """docs/results/README.md, Fetch reacher and the arm twin: CHAC eta 0.25 with scaled inputs beside
     HAC, and its curiosity reward constant to three decimals."""
