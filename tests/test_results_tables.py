@@ -246,6 +246,26 @@ def test_the_ant_four_rooms_prose_holds_in_the_committed_runs():
     assert round(min(per_episode), 1) == 1.4 and round(max(per_episode), 1) == 2.3
     readme = " ".join((results / "README.md").read_text().split())
     assert "(1.4 to 2.3 s of wall time per training episode)" in readme
+    # "Past 500 episodes": the continued runs' bullets.
+    by = {key: _success_by_episode(r) for key, r in runs.items()}
+    assert [by["hac", 0][ep] for ep in (700, 1000, 1500, 2000)] == [0.0, 0.16, 0.44, 0.68]
+    for key in (("hac", 1), ("history", 0)):
+        assert len(by[key]) == 20 and set(by[key].values()) == {0.0}, key
+    assert round(runs["hac", 1].rows[-1]["env_steps"] / 1e6, 1) == 1.4
+    window = by["window", 1]
+    assert max(v for ep, v in window.items() if ep <= 1000) == 0.0
+    assert [window[ep] for ep in (1100, 1200, 1300)] == [0.04, 0.08, 0.48]
+    late = [v for ep, v in window.items() if ep >= 1500]
+    assert (min(late), max(late), window[2000]) == (0.40, 0.68, 0.40)
+    history = by["history", 1]
+    assert [history[ep] for ep in (600, 700, 900)] == [0.16, 0.36, 0.56]
+    after = [v for ep, v in history.items() if ep > 900]
+    assert (min(after), max(after), history[2000]) == (0.32, 0.68, 0.60)
+    for phrase in ("0.16 at 1,000 episodes, 0.44 at 1,500 and 0.68 at 2,000",
+                   "0.00 in all 20 epochs, to 2,000 episodes (1.4M steps)",
+                   "then 0.04, 0.08, 0.48 at 1,100 to 1,300, and 0.40 to 0.68 from 1,500 to 2,000",
+                   "0.16 at 600 episodes, 0.36 at 700, 0.56 at 900, then 0.32 to 0.68 up to 2,000"):
+        assert phrase in text, phrase
 
 
 def test_the_chac_rows_with_scaled_inputs_hold_in_the_committed_runs():
