@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 import re
 from pathlib import Path
 
@@ -398,19 +399,34 @@ def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
     assert success[5:] == [0.0] * 5 and subgoals[5:] == [0.0] * 5
     assert [first(by["CHAC eta 0.5, window", s]) for s in (1, 2)] == [800, 600]
     assert [by["CHAC eta 0.5, window", s].rows[-1]["test/success"] for s in (1, 2)] == [0.60, 0.88]
-    # rank, seed 0: the slowest rise; mean test success over the epochs below every HAC/history seed's.
-    rank = by["CHAC eta 0.5, rank", 0]
-    curve = rank.column("test/success")
-    assert max(curve[:9]) == 0.16 and curve[9] == 0.40
+    # rank: the lowest finals; only seed 1 reached 0.5; seeds 0 and 2 below every HAC/history seed's mean.
+    rank = {s: by["CHAC eta 0.5, rank", s].column("test/success") for s in (0, 1, 2)}
+    assert [rank[s][-1] for s in (0, 1, 2)] == [0.40, 0.40, 0.20]
+    assert [first(by["CHAC eta 0.5, rank", s]) for s in (0, 1, 2)] == [math.inf, 700, math.inf]
+    assert rank[1][6:] == [0.84, 0.68, 0.48, 0.40]
+    assert max(rank[0][:9]) == 0.16 and max(rank[2]) == 0.20
 
     def mean(run):
         return round(sum(run.column("test/success")) / len(run.rows), 2)
 
     others = [mean(r) for (label, _), r in by.items() if label in ("HAC (eta 1)", "CHAC eta 0.5, history")]
-    assert mean(rank) == 0.08 and (min(others), max(others)) == (0.17, 0.46)
+    assert [mean(by["CHAC eta 0.5, rank", s]) for s in (0, 1, 2)] == [0.08, 0.30, 0.06]
+    assert (min(others), max(others)) == (0.17, 0.46)
     assert mean(window0) == 0.08
-    for i in range(3):
-        assert round(sum(rank.column(f"level{i}/curiosity_std")) / 10, 2) == 0.29
-    # Compute: the ten runs' wall time, one core each.
+    for s in (0, 1, 2):
+        for i in range(3):
+            assert round(sum(by["CHAC eta 0.5, rank", s].column(f"level{i}/curiosity_std")) / 10, 2) == 0.29
+    table = _table_module().embedded(DOC, "ur5")
+    rows = {line.split(" | ")[0][2:]: line for line in table.splitlines()}
+    assert rows["CHAC eta 0.5, rank"].startswith("| CHAC eta 0.5, rank | 3 | 1,000 |")
+    assert "| 0.33 [0.20, 0.40] | 0.15 [0.06, 0.30] |" in rows["CHAC eta 0.5, rank"]
+    assert "| 0.56 [0.24, 0.84] | 0.31 [0.17, 0.42] |" in rows["HAC (eta 1)"]  # the intervals rank's overlap
+    # Compute: the runs' wall time, one core each.
     hours = sum(r.rows[-1]["wall_time"] for r in runs) / 3600
-    assert len(runs) == 10 and round(hours, 2) == 5.78
+    assert len(runs) == 12 and round(hours, 2) == 7.24
+    text = " ".join(DOC.read_text().split())
+    assert "7.24 core-hours for the twelve runs" in text
+    for phrase in ("success 0.40, 0.40 and 0.20 (seeds 0-2), 0.33 [0.20, 0.40]; mean over the epochs 0.15",
+                   "Only seed 1 reached 0.5 (0.84 at 700 episodes, then 0.68, 0.48 and 0.40)",
+                   "(0.08 and 0.06) is below every HAC and `history` seed's (0.17 to 0.46), seed 1's (0.30)"):
+        assert phrase in text, phrase
