@@ -346,8 +346,15 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
         assert max(chac.column(f"level{i}/curiosity_p90")) < -0.99
     hac2 = load_run(folder / "chac-UR5Reacher-v1__hac__2")
     success2 = _success_by_episode(hac2)
-    assert max(s for e, s in success2.items() if e <= 600) == 0.04 and len(hac2.rows) >= 10
-    assert [success2[e] for e in (700, 1000)] == [0.32, 0.60]
+    assert max(s for e, s in success2.items() if e <= 600) == 0.04 and len(hac2.rows) == 20
+    assert [success2[e] for e in (700, 1000, 1100, 1200, 2000)] == [0.32, 0.60, 0.88, 0.92, 0.68]
+    after = [s for e, s in success2.items() if e > 1200]
+    assert (min(after), max(after)) == (0.24, 0.84)
+    finals = [r.rows[-1]["test/success"] for r in [*hac, hac2]]
+    assert _results_module()._cell(finals) == "0.53 [0.00, 0.92]"
+    readme = " ".join((ROOT / "docs/results/README.md").read_text().split())
+    assert ("0.88 at 1,100 and 0.92 at 1,200, then 0.24 to 0.84, and 0.68 in the last epoch: "
+            "0.53 [0.00, 0.92] over the three") in readme
     later = {seed: load_run(folder / f"chac-UR5Reacher-v1__chac-eta0.5__{seed}") for seed in (1, 2)}
     assert [r.rows[9]["test/success"] for r in later.values()] == [0.84, 0.88]  # epoch 10: 1,000 episodes
     assert all(r.rows[9]["episodes"] == 1000 for r in later.values())
@@ -370,8 +377,11 @@ def test_the_readmes_ur5_seconds_per_episode_are_the_committed_runs():
     for run in find_runs([ROOT / "docs/results/reproduction/ur5_reacher"]):
         if run.rows[-1]["episodes"] == 2000:
             per_episode[float(run.config["eta"])].append(run.rows[-1]["wall_time"] / 2000)
-    hac = " and ".join(f"{v:.1f}" for v in sorted(per_episode[1.0]))
-    chac = " and ".join(f"{v:.1f}" for v in sorted(per_episode[0.5]))
+    def span(values: list[float]) -> str:
+        low, high = f"{min(values):.1f}", f"{max(values):.1f}"
+        return low if low == high else f"{low} to {high}"
+
+    hac, chac = span(per_episode[1.0]), span(per_episode[0.5])
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert f"UR5 (v1) HAC {hac} s, CHAC {chac} s;" in readme
 
@@ -423,10 +433,36 @@ def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
     assert "| 0.56 [0.24, 0.84] | 0.31 [0.17, 0.42] |" in rows["HAC (eta 1)"]  # the intervals rank's overlap
     # Compute: the runs' wall time, one core each.
     hours = sum(r.rows[-1]["wall_time"] for r in runs) / 3600
-    assert len(runs) == 12 and round(hours, 2) == 7.24
+    assert len(runs) == 15 and round(hours, 2) == 9.00
     text = " ".join(DOC.read_text().split())
-    assert "7.24 core-hours for the twelve runs" in text
+    assert "9.00 core-hours for the fifteen runs" in text
+    per_run = {label: [r.rows[-1]["wall_time"] / 3600 for (name, _), r in by.items() if (name == label)]
+               for label in {name for name, _ in by}}
+    hac_hours = per_run.pop("HAC (eta 1)")
+    chac_hours = [h for hours in per_run.values() for h in hours]
+    assert (round(min(hac_hours), 2), round(max(hac_hours), 2)) == (0.28, 0.42)
+    assert (round(min(chac_hours), 2), round(max(chac_hours), 2)) == (0.53, 0.77)
+    # frozen: the fastest rise and the highest mean, within HAC's spread; a bonus in the upper levels' tail.
+    frozen = [by["CHAC eta 0.5, frozen", s] for s in (0, 1, 2)]
+    assert [first(r) for r in frozen] == [800, 600, 400]
+    assert [r.rows[-1]["test/success"] for r in frozen] == [0.84, 0.56, 0.36]
+    curve2 = frozen[2].column("test/success")
+    assert (curve2[4], curve2[8], min(curve2[5:8])) == (0.92, 0.96, 0.20)
+    assert "| 0.59 [0.36, 0.84] | 0.37 [0.32, 0.46] | 600 (3/3 reached) |" in rows["CHAC eta 0.5, frozen"]
+    means = {label: float(line.split(" | ")[6].split()[0]) for label, line in rows.items() if " | " in line
+             and line.split(" | ")[1].isdigit()}
+    assert max(means, key=means.get) == "CHAC eta 0.5, frozen"
+    upper_max = [m for r in frozen for i in (1, 2) for m in r.column(f"level{i}/curiosity_max")]
+    assert round(min(upper_max), 2) == 0.55 and round(max(upper_max)) == 16
+    assert round(max(m for r in frozen for m in r.column("level0/curiosity_max")), 2) == 0.26
+    assert max(p for r in frozen for i in range(3) for p in r.column(f"level{i}/curiosity_p90")) <= -0.95
+    last_std = [r.column("level0/curiosity_std")[-1] for r in frozen]
+    assert round(min(last_std), 3) >= 0.005 and round(max(last_std), 3) <= 0.007
+    assert all(0.015 < r.column("level0/curiosity_std")[0] < 0.026 for r in frozen)
     for phrase in ("success 0.40, 0.40 and 0.20 (seeds 0-2), 0.33 [0.20, 0.40]; mean over the epochs 0.15",
+                   "first reached 0.5 test success at 800, 600 and 400 episodes (median 600, HAC 700)",
+                   "(seeds 0-2: 0.84, 0.56, 0.36; seed 2 had 0.92 at 500 and 0.96 at 900 episodes",
+                   "at levels 1 and 2 was 0.55 to 16 in every epoch of every seed (at level 0 at most 0.26)",
                    "Only seed 1 reached 0.5 (0.84 at 700 episodes, then 0.68, 0.48 and 0.40)",
                    "(0.08 and 0.06) is below every HAC and `history` seed's (0.17 to 0.46), seed 1's (0.30)"):
         assert phrase in text, phrase
