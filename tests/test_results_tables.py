@@ -452,6 +452,12 @@ def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
     means = {label: float(line.split(" | ")[6].split()[0]) for label, line in rows.items() if " | " in line
              and line.split(" | ")[1].isdigit()}
     assert max(means, key=means.get) == "CHAC eta 0.5, frozen"
+    point = {line.split(" | ")[0][2:]: line for line in _table_module().embedded(DOC, "point").splitlines()}
+    point_means = {label: float(line.split(" | ")[6].split()[0]) for label, line in point.items()
+                   if " | " in line and line.split(" | ")[1].isdigit()}
+    assert max(point_means, key=point_means.get) == "CHAC eta 0.5, frozen"  # "highest ... on both tasks"
+    assert "| 0.84 [0.80, 0.85] | 320 (5/5 reached) |" in point["CHAC eta 0.5, frozen"]
+    assert "| 0.82 [0.79, 0.86] | 220 (5/5 reached) |" in point["HAC (eta 1)"]
     upper_max = [m for r in frozen for i in (1, 2) for m in r.column(f"level{i}/curiosity_max")]
     assert round(min(upper_max), 2) == 0.55 and round(max(upper_max)) == 16
     assert round(max(m for r in frozen for m in r.column("level0/curiosity_max")), 2) == 0.26
