@@ -360,6 +360,31 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     assert all(r.rows[9]["episodes"] == 1000 for r in later.values())
     assert [first(r, 0.5) for r in [*hac, hac2]] == [600, 700, 1000]
     assert [first(r, 0.5) for r in [chac, *later.values()]] == [900, 800, 600]
+    # CHAC seed 2 to 2,000 episodes: rose, then its level 0 collapsed at 1,700.
+    chac2 = later[2]
+    success2c = _success_by_episode(chac2)
+    assert len(chac2.rows) == 20
+    assert [success2c[e] for e in (600, 700, 1000, 2000)] == [0.52, 0.84, 0.88, 0.04]
+    middle = [v for e, v in success2c.items() if 1000 < e <= 1600]
+    assert (min(middle), max(middle)) == (0.32, 0.76)
+    assert [success2c[e] for e in (1700, 1800, 1900)] == [0.0] * 3
+    level0 = chac2.column("level0/subgoal_success")
+    assert max(level0[16:]) < 0.01  # from 1,700 episodes
+    assert (round(min(level0[9:12]), 2), round(max(level0[9:12]), 2)) == (0.96, 0.99)
+    loss = chac2.column("level0/critic_loss")
+    assert round(min(loss[:16]), 2) == 0.23 and round(loss[15], 2) == 0.24 and round(loss[-1], 1) == 4.1
+    finals = [r.rows[-1]["test/success"] for r in (chac, chac2)]
+    assert _results_module()._cell(finals) == "0.40 [0.04, 0.76]"
+    # Level-0 collapses (no test subgoal reached after having reached over half): CHAC window seed 0
+    # and CHAC seed 2 of the twelve UR5 CHAC runs, none of the three HAC runs.
+    every = find_runs([ROOT / "docs/results/curiosity/ur5", folder])
+    collapsed = sorted(
+        r.path.name for r in every
+        if any(v < 0.01 and max(r.column("level0/subgoal_success")[:i] or [0]) > 0.5
+               for i, v in enumerate(r.column("level0/subgoal_success")))
+    )
+    assert collapsed == ["chac-UR5Reacher-v1__chac-eta0.5-window__0", "chac-UR5Reacher-v1__chac-eta0.5__2"]
+    assert len(every) == 15 and sum(len(r.rows) == 10 for r in every) == 10
     # The largest change of test success between neighbouring epochs of one run: HAC seed 1.
     swings = {}
     for r in runs:
