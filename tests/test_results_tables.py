@@ -373,8 +373,18 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     assert (round(min(level0[9:12]), 2), round(max(level0[9:12]), 2)) == (0.96, 0.99)
     loss = chac2.column("level0/critic_loss")
     assert round(min(loss[:16]), 2) == 0.23 and round(loss[15], 2) == 0.24 and round(loss[-1], 1) == 4.1
-    finals = [r.rows[-1]["test/success"] for r in (chac, chac2)]
-    assert _results_module()._cell(finals) == "0.40 [0.04, 0.76]"
+    chac1 = _success_by_episode(later[1])
+    assert len(later[1].rows) == 20
+    assert [chac1[e] for e in (800, 1000, 1100, 2000)] == [0.60, 0.84, 0.96, 0.24]
+    swing = [v for e, v in chac1.items() if e > 1100]
+    assert (min(swing), max(swing)) == (0.24, 0.76)
+    late0 = later[1].column("level0/subgoal_success")[11:]
+    assert (round(min(late0), 2), round(max(late0), 2)) == (0.56, 0.93)
+    finals = [r.rows[-1]["test/success"] for r in (chac, *later.values())]
+    assert _results_module()._cell(finals) == "0.35 [0.04, 0.76]"
+    assert "test subgoals: CHAC ends at 0.35 [0.04, 0.76] over the three seeds" in " ".join(
+        (ROOT / "docs/results/README.md").read_text().split()
+    )
     # Level-0 collapses (no test subgoal reached after having reached over half): CHAC window seed 0
     # and CHAC seed 2 of the twelve UR5 CHAC runs, none of the three HAC runs.
     every = find_runs([ROOT / "docs/results/curiosity/ur5", folder])
@@ -384,7 +394,7 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
                for i, v in enumerate(r.column("level0/subgoal_success")))
     )
     assert collapsed == ["chac-UR5Reacher-v1__chac-eta0.5-window__0", "chac-UR5Reacher-v1__chac-eta0.5__2"]
-    assert len(every) == 15 and sum(len(r.rows) == 10 for r in every) == 10
+    assert len(every) == 15 and sum(len(r.rows) == 10 for r in every) == 9
     # The largest change of test success between neighbouring epochs of one run: HAC seed 1.
     swings = {}
     for r in runs:
