@@ -507,3 +507,17 @@ def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
                    "Only seed 1 reached 0.5 (0.84 at 700 episodes, then 0.68, 0.48 and 0.40)",
                    "(0.08 and 0.06) is below every HAC and `history` seed's (0.17 to 0.46), seed 1's (0.30)"):
         assert phrase in text, phrase
+
+
+def test_the_ant_reacher_statement_holds_in_the_committed_run():
+    """docs/results/README.md, Ant reacher: HAC seed 0 at the paper's level."""
+    from chac.results import load_run
+
+    run = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__hac__0")
+    success = _success_by_episode(run)
+    assert len(run.rows) == 20 and (success[600], success[1100], success[2000]) == (0.88, 1.0, 1.0)
+    assert max(v for e, v in success.items() if e < 1100) == 0.96
+    assert min(v for e, v in success.items() if e > 1100) == 0.76
+    assert round(run.rows[-1]["wall_time"] / 3600, 2) == 0.47
+    doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
+    assert "reached 0.88 test success at 600 episodes and 1.00 at 1,100, then stayed between 0.76" in doc
