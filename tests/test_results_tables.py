@@ -421,6 +421,12 @@ def test_the_readmes_ur5_seconds_per_episode_are_the_committed_runs():
     assert f"UR5 (v1) HAC {hac} s, CHAC {chac} s;" in readme
 
 
+def _mean_test_success(rows: dict[str, str]) -> dict[str, float]:
+    """The IQM of the "mean test success" column per configuration of a curiosity table's rows."""
+    cells = {label: line.split(" | ") for label, line in rows.items()}
+    return {label: float(c[6].split()[0]) for label, c in cells.items() if len(c) > 6 and c[1].isdigit()}
+
+
 def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
     """docs/results/curiosity.md, section 4: what the UR5 ablation's runs show at 1,000 episodes."""
     from chac.results import load_run
@@ -484,12 +490,10 @@ def test_the_ur5_ablation_statements_hold_in_the_committed_runs():
     curve2 = frozen[2].column("test/success")
     assert (curve2[4], curve2[8], min(curve2[5:8])) == (0.92, 0.96, 0.20)
     assert "| 0.59 [0.36, 0.84] | 0.37 [0.32, 0.46] | 600 (3/3 reached) |" in rows["CHAC eta 0.5, frozen"]
-    means = {label: float(line.split(" | ")[6].split()[0]) for label, line in rows.items() if " | " in line
-             and line.split(" | ")[1].isdigit()}
+    means = _mean_test_success(rows)
     assert max(means, key=means.get) == "CHAC eta 0.5, frozen"
     point = {line.split(" | ")[0][2:]: line for line in _table_module().embedded(DOC, "point").splitlines()}
-    point_means = {label: float(line.split(" | ")[6].split()[0]) for label, line in point.items()
-                   if " | " in line and line.split(" | ")[1].isdigit()}
+    point_means = _mean_test_success(point)
     assert max(point_means, key=point_means.get) == "CHAC eta 0.5, frozen"  # "highest ... on both tasks"
     assert "| 0.84 [0.80, 0.85] | 320 (5/5 reached) |" in point["CHAC eta 0.5, frozen"]
     assert "| 0.82 [0.79, 0.86] | 220 (5/5 reached) |" in point["HAC (eta 1)"]
