@@ -90,7 +90,9 @@ def load(path: str | Path) -> dict[str, Any]:
     if not isinstance(state, dict) or "format_version" not in state:
         raise CheckpointError(f"{path} is not a chac checkpoint")
     version = state["format_version"]
-    if not isinstance(version, int) or version > FORMAT_VERSION:
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise CheckpointError(f"{path} is not a chac checkpoint (its format_version is {version!r})")
+    if version > FORMAT_VERSION:
         raise CheckpointError(
             f"checkpoint {path} has format {version}, newer than this chac reads ({FORMAT_VERSION}); "
             "upgrade chac"

@@ -18,7 +18,7 @@ from typing import Any, NoReturn
 
 from chac.checkpoint import CheckpointError
 from chac.config import FIELD_TYPES, ConfigError, Floats, TrainConfig, coerce, field_docs, load_config_file
-from chac.errors import NonFiniteError, RunFault, SweepInterrupted, TrainingInterrupted
+from chac.errors import EnvFault, NonFiniteError, RunFault, SweepInterrupted, TrainingInterrupted
 
 EXIT_USAGE = 2
 
@@ -301,6 +301,13 @@ def _plot(args: argparse.Namespace) -> int:
         path = plotting.save(plotting.plot_curves(groups, args.metric, args.x, args.title), out)
     except OSError as e:
         raise ConfigError(f"cannot write {out}: {e.strerror or e}") from None
+    except ValueError as e:  # matplotlib's mathtext: a title or label such as '$\frac$'
+        lines = [line.strip() for line in str(e).splitlines() if line.strip()]
+        reason = lines[-1] if lines else type(e).__name__
+        raise ConfigError(
+            f"cannot draw {out}: a '$...$' in --title or a label is not valid mathtext ({reason[:160]}); "
+            "write a literal $ as \\$"
+        ) from None
     print(f"{path}: {len(groups)} configuration(s), {sum(len(g) for g in groups.values())} run(s)")
     return 0
 
@@ -411,7 +418,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RunFault as e:
         print(f"chac {args.command}: error: {e}", file=sys.stderr)
         return 1
-    except NonFiniteError as e:
+    except (NonFiniteError, EnvFault) as e:
         print(
             f"chac {args.command}: error: training stopped: {e}; the last good checkpoint is kept",
             file=sys.stderr,

@@ -145,6 +145,11 @@ class TrainConfig:
             self.exp_name in (".", "..") or any(c in self.exp_name for c in "/\\\0")
         ):
             raise ConfigError(f"--exp-name must be a plain name (no path separators), got {self.exp_name!r}")
+        for name in ("run_dir", "runs_dir"):
+            if "\0" in getattr(self, name):
+                raise ConfigError(
+                    f"--{_flag(name)} must be a path without NUL characters, got {getattr(self, name)!r}"
+                )
         if not 0.0 <= self.eta <= 1.0:
             raise ConfigError(f"--eta must lie in [0, 1], got {self.eta:g}")
         if not 1 <= self.levels <= 4:

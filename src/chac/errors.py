@@ -34,3 +34,8 @@ class SweepInterrupted(Exception):
 class RunFault(RuntimeError):
     """A fault of the machine, not of the input (a full disk, say): one line and exit status 1;
     the last good checkpoint stays."""
+
+
+class EnvFault(RuntimeError):
+    """A goal env chac did not write broke the Gymnasium API or raised while chac ran it: one line
+    naming the env and what it did, exit status 1; the last good checkpoint stays."""

@@ -54,7 +54,7 @@ def evaluate(
     config = load_run_config(run_dir)
     config = dataclasses.replace(config, device=device)
     state = checkpoint.load(checkpoint.checkpoint_dir(run_dir) / f"{which}.pt")
-    epoch = int(state["epoch"])
+    epoch, recorded = _policy_fields(state, which, run_dir)
     episodes = config.test_episodes if episodes is None else episodes
     if episodes <= 0:
         raise ConfigError(f"--episodes must be positive, got {episodes}")
@@ -102,12 +102,27 @@ def evaluate(
     written = None
     if video:
         written = write_video(frames, Path(video), fps)
-    recorded = float("nan")
-    if "test_success" in state:
-        recorded = float(state["test_success"])
-    elif state.get("history"):
-        recorded = float(state["history"][-1]["test/success"])
     return EvalResult(float(np.mean(successes)), episodes, epoch, recorded, written)
+
+
+def _policy_fields(state: dict, which: str, run_dir: Path) -> tuple[int, float]:
+    """The epoch of a policy checkpoint and the test success it recorded (NaN if none), or one
+    line for a checkpoint that loads but whose fields are not what chac writes."""
+    try:
+        epoch = state["epoch"]
+        if not isinstance(epoch, int) or isinstance(epoch, bool) or not isinstance(state["levels"], list):
+            raise TypeError("its epoch or levels are malformed")
+        recorded = float("nan")
+        if "test_success" in state:
+            recorded = float(state["test_success"])
+        elif state.get("history"):
+            recorded = float(state["history"][-1]["test/success"])
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
+        reason = str(e).splitlines()[0][:120] if str(e) else type(e).__name__
+        raise checkpoint.CheckpointError(
+            f"checkpoint {which}.pt in {run_dir} is not a chac checkpoint ({reason})"
+        ) from None
+    return epoch, recorded
 
 
 def check_video_path(path: Path) -> None:

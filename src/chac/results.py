@@ -50,16 +50,32 @@ def read_finished(run_dir: Path) -> dict[str, Any] | None:
         record = json.loads((Path(run_dir) / FINISHED).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    return record if isinstance(record, dict) else None
+    if not isinstance(record, dict):
+        return None
+    # Hand-edited or foreign: a record whose fields are not what chac writes counts as none (the run
+    # is then resumed from its checkpoint, which writes a good one), never a traceback.
+    number = (int, float)
+    epochs, early = record.get("epochs", 0), record.get("early_stop", False)
+    success = record.get("test_success")
+    if (
+        not isinstance(epochs, int) or isinstance(epochs, bool)
+        or not isinstance(early, bool)
+        or not isinstance(success, number) or isinstance(success, bool)
+    ):
+        return None
+    return record
 
 
 def read_progress(path: Path) -> list[dict[str, float]]:
     try:
         with open(path, newline="", encoding="utf-8") as f:
-            return [
-                {k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
-                for row in csv.DictReader(f)
-            ]
+            rows = []
+            reader = csv.DictReader(f)
+            for row in reader:
+                if None in row:  # csv's key for the values beyond the header's columns
+                    raise ValueError(f"line {reader.line_num} has more values than the header has columns")
+                rows.append({k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()})
+            return rows
     except (OSError, ValueError, csv.Error) as e:
         raise ConfigError(f"cannot read {path}: {e}") from None
 
@@ -72,7 +88,9 @@ def is_run_dir(path: Path) -> bool:
 def load_run(run_dir: Path) -> Run:
     try:
         config = tomllib.loads((run_dir / "config.toml").read_text(encoding="utf-8")).get("train", {})
-    except (OSError, tomllib.TOMLDecodeError):
+    except (OSError, ValueError):  # unreadable, not UTF-8 (UnicodeDecodeError) or not TOML
+        config = {}
+    if not isinstance(config, dict):  # e.g. `train = 5`: not a run's config
         config = {}
     return Run(run_dir, config, read_progress(run_dir / "progress.csv"))
 

@@ -79,6 +79,11 @@ def load_run_config(run_dir: str | Path) -> TrainConfig:
     if not run_dir.is_dir():
         raise ConfigError(f"no run directory {run_dir}")
     values = load_config_file(run_dir / "config.toml")
+    if "env" not in values:  # chac writes every option; empty or cut short, it is no run's config
+        raise ConfigError(
+            f"{run_dir / 'config.toml'} is not a chac run's config (it names no env): "
+            "it is empty, cut short or hand-written"
+        )
     config = dataclasses.replace(TrainConfig(), **values)
     config.validate()
     return config

@@ -53,7 +53,9 @@ class Summary:
 
 def summarise(values: Sequence[float], seed: int = 0) -> Summary:
     x = np.asarray(values, dtype=np.float64)
-    low, high = bootstrap_ci(x, seed=seed)
-    # The sample std (ddof 1): these are a few seeds drawn from many; NaN for a single run.
-    std = float(x.std(ddof=1)) if x.size > 1 else float("nan")
-    return Summary(int(x.size), float(x.mean()), std, iqm(x), low, high)
+    # An inf in a hand-edited progress.csv gives inf or NaN here, not a numpy warning on stderr.
+    with np.errstate(invalid="ignore", over="ignore"):
+        low, high = bootstrap_ci(x, seed=seed)
+        # The sample std (ddof 1): these are a few seeds drawn from many; NaN for a single run.
+        std = float(x.std(ddof=1)) if x.size > 1 else float("nan")
+        return Summary(int(x.size), float(x.mean()), std, iqm(x), low, high)

@@ -64,6 +64,8 @@ def parse_seeds(text: str) -> list[int]:
             else:
                 seeds.append(int(part))
                 check_seed(seeds[-1], "--seeds")
+    except ConfigError:
+        raise  # a seed out of range or too many: its own line, not "must look like"
     except ValueError:
         raise ConfigError(f"--seeds must look like 0-6 or 0,2,5, got {text!r}") from None
     if not seeds:
@@ -83,7 +85,8 @@ def parse_etas(text: str) -> list[float]:
     for eta in etas:
         if not 0.0 <= eta <= 1.0:
             raise ConfigError(f"--eta values must lie in [0, 1], got {eta:g}")
-    return etas
+    # Each value once (1 and 1.0 are one run, and -0 is 0: not a run directory "chac-eta-0").
+    return list(dict.fromkeys(eta + 0.0 for eta in etas))
 
 
 DEFAULT_ETAS = "1,0.75,0.5,0.25"
@@ -115,7 +118,7 @@ def load_sweep_file(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
         if name not in GRID_KEYS:
             raise ConfigError(f"config file {path}: unknown key {key!r} in [sweep] (eta, seeds, sweep_dir)")
         if name == "sweep_dir":
-            if not isinstance(value, str) or not value:
+            if not isinstance(value, str) or not value or "\0" in value:
                 raise ConfigError(f"config file {path}: [sweep] sweep_dir must be a path, got {value!r}")
             grid[name] = value
             continue
@@ -135,8 +138,11 @@ def plan(
     cli_values: dict[str, Any],
 ) -> list[TrainConfig]:
     """One config per (eta, seed), each with its run directory inside ``sweep_dir``."""
+    if "\0" in str(sweep_dir):  # from an env id with a NUL in it, say: os calls refuse it
+        raise ConfigError(f"--sweep-dir must be a path without NUL characters, got {str(sweep_dir)!r}")
     sweep_dir = sweep_dir.resolve()  # absolute: Ray runs each trial in a working directory of its own
     configs = []
+    planned: dict[str, float] = {}
     for eta in etas:
         for seed in seeds:
             config, _ = resolve(file_values, {**cli_values, "eta": eta, "seed": seed})
@@ -144,7 +150,20 @@ def plan(
             # One core per run: a sweep fills the cores with runs rather than with one run's levels.
             # Not quiet: the per-epoch lines go to the run's train.log.
             per_run = {"threads": 1, "update_threads": 1, "quiet": False}
-            configs.append(dataclasses.replace(config, run_dir=str(sweep_dir / name), **per_run))
+            run_dir = str(sweep_dir / name)
+            if run_dir in planned:
+                # Two points of the grid in one directory (e.g. --exp-name names every eta's runs
+                # alike): they would fight over it, each refused as "in use by another process".
+                why = (
+                    "--exp-name names every eta's runs alike: drop it"
+                    if config.exp_name
+                    else "run names show eta to 6 significant digits: use etas that differ there"
+                )
+                raise ConfigError(
+                    f"eta {planned[run_dir]!r} and eta {eta!r} would both run in {name} ({why})"
+                )
+            planned[run_dir] = eta
+            configs.append(dataclasses.replace(config, run_dir=run_dir, **per_run))
     return configs
 
 

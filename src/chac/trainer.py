@@ -32,7 +32,7 @@ from chac import checkpoint, resources
 from chac.config import TrainConfig, check_preset_applied
 from chac.devices import resolve_device
 from chac.envs import hac_env_of, make_hac_env
-from chac.errors import TrainingInterrupted
+from chac.errors import ConfigError, TrainingInterrupted
 from chac.hierarchy import EpisodeResult, Hierarchy
 from chac.level import Level
 from chac.metrics import EpochStats, MetricsWriter, early_stop, epoch_row, format_row, metric_columns
@@ -230,6 +230,13 @@ class Trainer:
                 with chac.run_dir.checkpoint_fits(run_dir):
                     trainer.load_state_dict(state, adopt_replays=True)  # the state is dropped after
                 trainer.run_dir, trainer._resumed = run_dir, True
+                if epochs is not None and epochs < trainer.epoch:
+                    # Not a silent "done": config.toml would be rewritten to say fewer epochs
+                    # than the run has, and a later plain --resume would stop there too.
+                    raise ConfigError(
+                        f"--epochs {epochs} is fewer than the {trainer.epoch} epochs {run_dir} has "
+                        f"run; give at least {trainer.epoch} (its config.toml says {planned_epochs})"
+                    )
                 if config.epochs != planned_epochs:
                     chac.run_dir.update_run_config(run_dir, config)
             trainer._lock = lock

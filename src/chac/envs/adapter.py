@@ -30,7 +30,7 @@ import numpy as np
 from gymnasium import spaces
 
 from chac.envs.base import HACSpec
-from chac.errors import ConfigError
+from chac.errors import ConfigError, EnvFault
 
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 
@@ -114,21 +114,65 @@ class GoalEnvAdapter(gym.Wrapper):
     def project_to_subgoal(self, state: np.ndarray) -> np.ndarray:
         return np.asarray(state)[..., self.obs_dim : self.obs_dim + self.goal_dim]
 
-    def _state_obs(self, obs: dict[str, Any]) -> dict[str, np.ndarray]:
-        achieved = np.asarray(obs["achieved_goal"], dtype=np.float64)
+    def _name(self) -> str:
+        spec = self.env.spec
+        return spec.id if spec is not None else type(self.env.unwrapped).__name__
+
+    def _state_obs(self, obs: Any, where: str) -> dict[str, np.ndarray]:
+        """HAC's observation from the env's, or :class:`EnvFault` where the env's does not match
+        its observation_space (a wrong shape would otherwise surface as a torch size mismatch)."""
+        if not isinstance(obs, dict) or not all(k in obs for k in GOAL_KEYS):
+            raise EnvFault(
+                f"env {self._name()!r}: {where} returned {type(obs).__name__}, not a dict with "
+                f"{', '.join(GOAL_KEYS)}"
+            )
+        sizes = {"observation": self.obs_dim, "achieved_goal": self.goal_dim, "desired_goal": self.goal_dim}
+        values = {}
+        for key, size in sizes.items():
+            try:
+                value = np.asarray(obs[key], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise EnvFault(f"env {self._name()!r}: {where} returned a non-numeric {key}") from None
+            if value.shape != (size,):
+                raise EnvFault(
+                    f"env {self._name()!r}: {where} returned {key} of shape {value.shape}, but its "
+                    f"observation_space says ({size},)"
+                )
+            values[key] = value
+        achieved = values["achieved_goal"]
         return {
-            "observation": np.concatenate([np.asarray(obs["observation"], dtype=np.float64), achieved]),
+            "observation": np.concatenate([values["observation"], achieved]),
             "achieved_goal": achieved,
-            "desired_goal": np.asarray(obs["desired_goal"], dtype=np.float64),
+            "desired_goal": values["desired_goal"],
         }
 
+    def _call(self, where: str, call: Callable[[], Any], length: int) -> tuple[Any, ...]:
+        """The env's reset or step, with one line for an exception or a result of the wrong form."""
+        try:
+            result = call()
+        except (ConfigError, EnvFault):
+            raise
+        except Exception as e:  # noqa: BLE001  (a user's env may raise anything)
+            first = str(e).splitlines()[0][:160] if str(e) else ""
+            raise EnvFault(
+                f"env {self._name()!r} raised {type(e).__name__} in {where}{': ' + first if first else ''}"
+            ) from None
+        if not isinstance(result, tuple) or len(result) != length:
+            what = f"a tuple of {len(result)}" if isinstance(result, tuple) else type(result).__name__
+            api = "(obs, info)" if where == "reset" else "(obs, reward, terminated, truncated, info)"
+            raise EnvFault(
+                f"env {self._name()!r}: {where} returned {what}, not Gymnasium's {api} (an old Gym API?)"
+            )
+        return result
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        return self._state_obs(obs), info
+        obs, info = self._call("reset", lambda: self.env.reset(seed=seed, options=options), 2)
+        return self._state_obs(obs, "reset"), info
 
     def step(self, action: np.ndarray):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return self._state_obs(obs), reward, terminated, truncated, info
+        result = self._call("step", lambda: self.env.step(action), 5)
+        obs, reward, terminated, truncated, info = result
+        return self._state_obs(obs, "step"), reward, terminated, truncated, info
 
     def hac_spec(self) -> HACSpec:
         space = self.action_space
@@ -171,11 +215,11 @@ def adapt(
     if obs_space["desired_goal"].shape != obs_space["achieved_goal"].shape:
         raise ConfigError(f"env {env_id!r}: achieved_goal and desired_goal must have the same shape")
     action_space = env.action_space
-    if not isinstance(action_space, spaces.Box) or not (
+    if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1 or not (
         np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
     ):
         raise ConfigError(
-            f"env {env_id!r}: HAC needs a bounded continuous (Box) action space, got {action_space}"
+            f"env {env_id!r}: HAC needs a bounded continuous 1-D (Box) action space, got {action_space}"
         )
 
     notes = []
