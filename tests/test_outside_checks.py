@@ -268,3 +268,11 @@ def test_a_foreign_env_that_breaks_the_api_is_one_line(tmp_path, capsys, monkeyp
     env = f"outside_envs:Outside{name}-v0"
     assert main(["train", "--env", env, "--run-dir", str(tmp_path / "run"), *TINY]) == status
     one_line(capsys, message)
+
+
+def test_a_config_file_with_a_byte_order_mark_is_read(tmp_path):
+    from chac.config import load_config_file
+
+    cfg = tmp_path / "bom.toml"
+    cfg.write_bytes("\ufeffeta = 0.5\nseed = 3\n".encode())
+    assert load_config_file(cfg) == {"eta": 0.5, "seed": 3}

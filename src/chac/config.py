@@ -374,7 +374,8 @@ def read_config_file(path: str | Path, tables: tuple[str, ...] = ()) -> tuple[di
     were nested under ``[train]`` (a saved run's config.toml) the tables also hold ``train``."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        # utf-8-sig: a byte-order mark (some Windows editors write one) is not TOML, and is dropped.
+        text = p.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise ConfigError(f"cannot read config file {p}: {e.strerror or e}") from None
     except UnicodeDecodeError:
