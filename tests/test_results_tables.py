@@ -403,22 +403,26 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     assert round(max(swings.values()), 2) == 0.68 and max(swings, key=swings.get).endswith("hac__1")
 
 
-def test_the_readmes_ur5_seconds_per_episode_are_the_committed_runs():
-    """README, "Reproducing the paper": the wall time per training episode of the UR5 v1 runs that
-    reached 2,000 episodes."""
+@pytest.mark.parametrize(("folder", "label"), [("ur5_reacher", "UR5 (v1)"), ("ant_reacher", "Ant reacher")])
+def test_the_readmes_seconds_per_episode_are_the_committed_runs(folder, label):
+    """README, "Reproducing the paper": the wall time per training episode of a task's reproduction
+    runs that reached 2,000 episodes."""
     from chac.results import find_runs
 
     per_episode = {1.0: [], 0.5: []}
-    for run in find_runs([ROOT / "docs/results/reproduction/ur5_reacher"]):
+    for run in find_runs([ROOT / "docs/results/reproduction" / folder]):
         if run.rows[-1]["episodes"] == 2000:
             per_episode[float(run.config["eta"])].append(run.rows[-1]["wall_time"] / 2000)
+
     def span(values: list[float]) -> str:
         low, high = f"{min(values):.1f}", f"{max(values):.1f}"
         return low if low == high else f"{low} to {high}"
 
-    hac, chac = span(per_episode[1.0]), span(per_episode[0.5])
+    claim = f"{label} HAC {span(per_episode[1.0])} s"
+    if per_episode[0.5]:
+        claim += f", CHAC {span(per_episode[0.5])} s"
     readme = " ".join((ROOT / "README.md").read_text().split())
-    assert f"UR5 (v1) HAC {hac} s, CHAC {chac} s;" in readme
+    assert f"{claim};" in readme
 
 
 def _mean_test_success(rows: dict[str, str]) -> dict[str, float]:
@@ -525,3 +529,14 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
     assert round(run.rows[-1]["wall_time"] / 3600, 2) == 0.47
     doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
     assert "reached 0.88 test success at 600 episodes and 1.00 at 1,100, then stayed between 0.76" in doc
+    seed1 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__hac__1")
+    success = _success_by_episode(seed1)
+    assert len(seed1.rows) == 20 and round(seed1.rows[-1]["wall_time"] / 3600, 2) == 0.64
+    assert max(v for e, v in success.items() if e <= 300) == 0.04 and success[400] > 0.04
+    assert (success[600], success[900], success[2000]) == (0.8, 0.96, 0.96)
+    assert max(v for e, v in success.items() if e < 900) < 0.96
+    assert (min(v for e, v in success.items() if e > 900), max(success.values())) == (0.72, 1.0)
+    assert (
+        "was at most 0.04 until 300 episodes, reached 0.80 at 600 and 0.96 at 900, then stayed between 0.72"
+        in doc
+    )
