@@ -540,3 +540,17 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
         "was at most 0.04 until 300 episodes, reached 0.80 at 600 and 0.96 at 900, then stayed between 0.72"
         in doc
     )
+    chac0 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__chac-eta0.5__0")
+    success = _success_by_episode(chac0)
+    assert len(chac0.rows) == 20 and round(chac0.rows[-1]["wall_time"] / 3600, 2) == 1.10
+    assert max(v for e, v in success.items() if e <= 400) == 0.0 and success[500] > 0
+    assert (success[900], success[1000], success[1200], success[2000]) == (0.4, 0.88, 1.0, 0.88)
+    assert max(v for e, v in success.items() if e < 1200) < 1.0
+    assert min(v for e, v in success.items() if e > 1200) == 0.88
+    first_half = {r.path.name: min(e for e, v in _success_by_episode(r).items() if v >= 0.5)
+                  for r in (run, seed1, chac0)}
+    assert list(first_half.values()) == [600, 600, 1000]
+    p90 = [row[f"level{i}/curiosity_p90"] for row in chac0.rows for i in (0, 1)]
+    assert round(max(p90), 2) == -0.96
+    assert "reached 0.5 test success at 1,000 episodes, both HAC seeds at 600" in doc
+    assert "the per-epoch p90 of r_c at most -0.96 at both levels in every epoch" in doc
