@@ -547,10 +547,21 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
     assert (success[900], success[1000], success[1200], success[2000]) == (0.4, 0.88, 1.0, 0.88)
     assert max(v for e, v in success.items() if e < 1200) < 1.0
     assert min(v for e, v in success.items() if e > 1200) == 0.88
+    seed2 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__hac__2")
+    success = _success_by_episode(seed2)
+    assert len(seed2.rows) == 20 and round(seed2.rows[-1]["wall_time"] / 3600, 2) == 0.55
+    assert (success[600], success[700], success[1000], success[1700], success[2000]) == (
+        0.52, 0.76, 0.4, 0.92, 0.88
+    )
+    assert max(v for e, v in success.items() if e < 600) < 0.5 and max(success.values()) == 0.92
+    assert min(v for e, v in success.items() if 700 < e < 1700) == 0.4
     first_half = {r.path.name: min(e for e, v in _success_by_episode(r).items() if v >= 0.5)
-                  for r in (run, seed1, chac0)}
-    assert list(first_half.values()) == [600, 600, 1000]
+                  for r in (run, seed1, seed2, chac0)}
+    assert list(first_half.values()) == [600, 600, 600, 1000]
+    # The prose cites the table's cell (test_the_results_table_matches_the_committed_runs recomputes it).
+    cell = doc.split("| Ant reacher | HAC (eta 1) | 0, 1, 2 |")[1].split("|")[3].strip()
+    assert cell == "0.95 [0.88, 1.00]" and f"HAC {cell} over the three seeds" in doc
     p90 = [row[f"level{i}/curiosity_p90"] for row in chac0.rows for i in (0, 1)]
     assert round(max(p90), 2) == -0.96
-    assert "reached 0.5 test success at 1,000 episodes, both HAC seeds at 600" in doc
+    assert "reached 0.5 test success at 1,000 episodes, each HAC seed at 600" in doc
     assert "the per-epoch p90 of r_c at most -0.96 at both levels in every epoch" in doc
