@@ -560,14 +560,22 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
     assert len(chac1.rows) == 20 and round(chac1.rows[-1]["wall_time"] / 3600, 2) == 0.95
     assert (success[600], success[800], success[2000]) == (0.48, 0.88, 0.92)
     assert (min(v for e, v in success.items() if e > 800), max(success.values())) == (0.72, 1.0)
+    chac2 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__chac-eta0.5__2")
+    success = _success_by_episode(chac2)
+    assert len(chac2.rows) == 20 and round(chac2.rows[-1]["wall_time"] / 3600, 2) == 0.94
+    assert (success[700], success[900], success[2000]) == (0.56, 0.84, 0.88)
+    assert (min(v for e, v in success.items() if e > 900), max(success.values())) == (0.8, 0.92)
     first_half = {r.path.name: min(e for e, v in _success_by_episode(r).items() if v >= 0.5)
-                  for r in (run, seed1, seed2, chac0, chac1)}
-    assert list(first_half.values()) == [600, 600, 600, 1000, 800]
+                  for r in (run, seed1, seed2, chac0, chac1, chac2)}
+    assert list(first_half.values()) == [600, 600, 600, 1000, 800, 700]
     # The prose cites the table's cell (test_the_results_table_matches_the_committed_runs recomputes it).
     cell = doc.split("| Ant reacher | HAC (eta 1) | 0, 1, 2 |")[1].split("|")[3].strip()
     assert cell == "0.95 [0.88, 1.00]" and f"HAC {cell} over the three seeds" in doc
-    for chac in (chac0, chac1):
+    chac_cell = doc.split("| Ant reacher | CHAC eta 0.5 | 0, 1, 2 |")[1].split("|")[3].strip()
+    assert f"(HAC {cell}, CHAC {chac_cell})" in doc and chac_cell == "0.89 [0.88, 0.92]"
+    assert "later on every seed (700 to 1,000 episodes, HAC 600 on each)" in doc
+    for chac in (chac0, chac1, chac2):
         p90 = [row[f"level{i}/curiosity_p90"] for row in chac.rows for i in (0, 1)]
-        assert round(max(p90), 2) == -0.96
+        assert max(p90) < -0.955
     assert "reached 0.5 test success at 1,000 episodes, each HAC seed at 600" in doc
     assert "the per-epoch p90 of r_c at most -0.96 at both levels in every epoch" in doc
