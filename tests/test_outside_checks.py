@@ -244,7 +244,7 @@ ENVS = textwrap.dedent(
             self.action_space = box(2, 2)
 
 
-    for name in ("OldReset", "Raises", "WrongShape", "Strings", "MatrixActions"):
+    for name in ("Goal", "OldReset", "Raises", "WrongShape", "Strings", "MatrixActions"):
         if f"Outside{name}-v0" not in gym.registry:
             gym.register(id=f"Outside{name}-v0", entry_point=f"outside_envs:{name}", max_episode_steps=20)
     '''
@@ -268,6 +268,23 @@ def test_a_foreign_env_that_breaks_the_api_is_one_line(tmp_path, capsys, monkeyp
     env = f"outside_envs:Outside{name}-v0"
     assert main(["train", "--env", env, "--run-dir", str(tmp_path / "run"), *TINY]) == status
     one_line(capsys, message)
+
+
+def test_eval_of_a_foreign_env_that_raises_is_one_line_without_training_words(tmp_path, capsys, monkeypatch):
+    (tmp_path / "outside_envs.py").write_text(ENVS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "outside_envs", raising=False)
+    run = tmp_path / "run"
+    assert main(["train", "--env", "outside_envs:OutsideGoal-v0", "--run-dir", str(run), *TINY]) == 0
+    capsys.readouterr()
+
+    def broken_step(self, action):
+        raise RuntimeError("boom in eval")
+
+    monkeypatch.setattr(sys.modules["outside_envs"].Goal, "step", broken_step)
+    assert main(["eval", str(run), "--episodes", "1"]) == 1
+    line = one_line(capsys, "chac eval: error:", "raised RuntimeError in step: boom in eval")
+    assert "training stopped" not in line
 
 
 def test_a_config_file_with_a_byte_order_mark_is_read(tmp_path):

@@ -419,10 +419,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"chac {args.command}: error: {e}", file=sys.stderr)
         return 1
     except (NonFiniteError, EnvFault) as e:
-        print(
-            f"chac {args.command}: error: training stopped: {e}; the last good checkpoint is kept",
-            file=sys.stderr,
-        )
+        if args.command == "train":
+            print(
+                f"chac {args.command}: error: training stopped: {e}; the last good checkpoint is kept",
+                file=sys.stderr,
+            )
+        else:  # eval of a foreign env that breaks the API: no training to stop, nothing written
+            print(f"chac {args.command}: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"chac {args.command}: interrupted", file=sys.stderr)
