@@ -521,7 +521,10 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
     """docs/results/README.md, Ant reacher: HAC seed 0 at the paper's level."""
     from chac.results import load_run
 
-    run = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__hac__0")
+    def ant_run(config: str, seed: int):
+        return load_run(ROOT / f"docs/results/reproduction/ant_reacher/chac-AntReacher-v0__{config}__{seed}")
+
+    run = ant_run("hac", 0)
     success = _success_by_episode(run)
     assert len(run.rows) == 20 and (success[600], success[1100], success[2000]) == (0.88, 1.0, 1.0)
     assert max(v for e, v in success.items() if e < 1100) == 0.96
@@ -529,7 +532,7 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
     assert round(run.rows[-1]["wall_time"] / 3600, 2) == 0.47
     doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
     assert "reached 0.88 test success at 600 episodes and 1.00 at 1,100, then stayed between 0.76" in doc
-    seed1 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__hac__1")
+    seed1 = ant_run("hac", 1)
     success = _success_by_episode(seed1)
     assert len(seed1.rows) == 20 and round(seed1.rows[-1]["wall_time"] / 3600, 2) == 0.64
     assert max(v for e, v in success.items() if e <= 300) == 0.04 and success[400] > 0.04
@@ -540,14 +543,14 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
         "was at most 0.04 until 300 episodes, reached 0.80 at 600 and 0.96 at 900, then stayed between 0.72"
         in doc
     )
-    chac0 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__chac-eta0.5__0")
+    chac0 = ant_run("chac-eta0.5", 0)
     success = _success_by_episode(chac0)
     assert len(chac0.rows) == 20 and round(chac0.rows[-1]["wall_time"] / 3600, 2) == 1.10
     assert max(v for e, v in success.items() if e <= 400) == 0.0 and success[500] > 0
     assert (success[900], success[1000], success[1200], success[2000]) == (0.4, 0.88, 1.0, 0.88)
     assert max(v for e, v in success.items() if e < 1200) < 1.0
     assert min(v for e, v in success.items() if e > 1200) == 0.88
-    seed2 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__hac__2")
+    seed2 = ant_run("hac", 2)
     success = _success_by_episode(seed2)
     assert len(seed2.rows) == 20 and round(seed2.rows[-1]["wall_time"] / 3600, 2) == 0.55
     assert (success[600], success[700], success[1000], success[1700], success[2000]) == (
@@ -555,12 +558,12 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
     )
     assert max(v for e, v in success.items() if e < 600) < 0.5 and max(success.values()) == 0.92
     assert min(v for e, v in success.items() if 700 < e < 1700) == 0.4
-    chac1 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__chac-eta0.5__1")
+    chac1 = ant_run("chac-eta0.5", 1)
     success = _success_by_episode(chac1)
     assert len(chac1.rows) == 20 and round(chac1.rows[-1]["wall_time"] / 3600, 2) == 0.95
     assert (success[600], success[800], success[2000]) == (0.48, 0.88, 0.92)
     assert (min(v for e, v in success.items() if e > 800), max(success.values())) == (0.72, 1.0)
-    chac2 = load_run(ROOT / "docs/results/reproduction/ant_reacher/chac-AntReacher-v0__chac-eta0.5__2")
+    chac2 = ant_run("chac-eta0.5", 2)
     success = _success_by_episode(chac2)
     assert len(chac2.rows) == 20 and round(chac2.rows[-1]["wall_time"] / 3600, 2) == 0.94
     assert (success[700], success[900], success[2000]) == (0.56, 0.84, 0.88)

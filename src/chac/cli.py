@@ -302,6 +302,8 @@ def _plot(args: argparse.Namespace) -> int:
     except OSError as e:
         raise ConfigError(f"cannot write {out}: {e.strerror or e}") from None
     except ValueError as e:  # matplotlib's mathtext: a title or label such as '$\frac$'
+        if "$" not in f"{args.title or ''}{''.join(groups)}":
+            raise
         lines = [line.strip() for line in str(e).splitlines() if line.strip()]
         reason = lines[-1] if lines else type(e).__name__
         raise ConfigError(

@@ -107,6 +107,11 @@ class GoalEnvAdapter(gym.Wrapper):
         self.state_half_range = np.concatenate([obs_half, self.subgoal_half_range]).astype(np.float64)
         self.subgoals: list[np.ndarray] = []
         """Kept for the agent's convention; the adapted env draws no subgoal markers."""
+        goal_shape = (self.goal_dim,)
+        self._key_shapes = {
+            "observation": (self.obs_dim,), "achieved_goal": goal_shape, "desired_goal": goal_shape
+        }
+        """The shape of each key of the env's observation, checked on every reset and step."""
 
     def project_to_goal(self, state: np.ndarray) -> np.ndarray:
         return np.asarray(state)[..., self.obs_dim : self.obs_dim + self.goal_dim]
@@ -126,17 +131,16 @@ class GoalEnvAdapter(gym.Wrapper):
                 f"env {self._name()!r}: {where} returned {type(obs).__name__}, not a dict with "
                 f"{', '.join(GOAL_KEYS)}"
             )
-        sizes = {"observation": self.obs_dim, "achieved_goal": self.goal_dim, "desired_goal": self.goal_dim}
         values = {}
-        for key, size in sizes.items():
+        for key, shape in self._key_shapes.items():
             try:
                 value = np.asarray(obs[key], dtype=np.float64)
             except (TypeError, ValueError):
                 raise EnvFault(f"env {self._name()!r}: {where} returned a non-numeric {key}") from None
-            if value.shape != (size,):
+            if value.shape != shape:
                 raise EnvFault(
                     f"env {self._name()!r}: {where} returned {key} of shape {value.shape}, but its "
-                    f"observation_space says ({size},)"
+                    f"observation_space says {shape}"
                 )
             values[key] = value
         achieved = values["achieved_goal"]
