@@ -101,6 +101,19 @@ def test_grid_points_that_would_share_a_run_directory_are_refused(tmp_path, caps
     assert not sweep_dir.exists()
 
 
+def test_a_sweep_leaves_another_sweeps_write_probe_alone(tmp_path):
+    """Two sweeps started at once in one folder (different etas): each checks that it can write
+    there. With one shared probe name, the first to finish unlinked the other's probe, which then
+    stopped with "No such file or directory" (seen on Ant four rooms, session 9)."""
+    sweep_dir = tmp_path / "s"
+    sweep_dir.mkdir()
+    others = sweep_dir / ".chac-write-test"  # the probe name every sweep used
+    others.write_text("")
+    assert main(["sweep", "--eta", "1", "--seeds", "0", "--sweep-dir", str(sweep_dir), *SWEEP_TINY]) == 0
+    assert others.exists()
+    assert not [p for p in sweep_dir.iterdir() if p.name.startswith(".chac-write-test-")]
+
+
 @pytest.mark.parametrize(
     "record",
     [

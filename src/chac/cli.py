@@ -11,6 +11,7 @@ import contextlib
 import math
 import os
 import sys
+import tempfile
 from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path
@@ -367,9 +368,9 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep.check_unchanged(configs)  # before any work: a changed option would extend runs silently
     try:
         sweep_dir.mkdir(parents=True, exist_ok=True)
-        probe = sweep_dir / ".chac-write-test"
-        probe.write_text("")
-        probe.unlink()
+        # A probe of its own: two sweeps started at once in one folder must not unlink each other's.
+        with tempfile.NamedTemporaryFile(dir=sweep_dir, prefix=".chac-write-test-"):
+            pass
     except OSError as e:
         raise ConfigError(f"cannot use --sweep-dir {sweep_dir}: {e.strerror or e}") from None
     states = [sweep.status(c) for c in configs]
