@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import os
+import pty
 import signal
 import subprocess
 import sys
@@ -73,7 +76,7 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     assert state["partial_epoch"] is not None or state["epoch"] >= 1
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig):
     # With one training episode per epoch every episode is an epoch's last: the stop must still
     # end the run at the next boundary, not 200 epochs later, and resume exactly.
@@ -88,6 +91,53 @@ def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig):
     assert state["epoch"] < 12
     assert main(["train", "--resume", str(cut), "--epochs", "12", "--quiet"]) == 0
     assert rows(cut) == rows(whole)
+
+
+def test_a_closed_terminal_stops_the_run_like_sigterm(tmp_path):
+    """A dropped ssh session: SIGHUP, and every later write to the terminal fails (EIO). The run
+    must still checkpoint the episodes so far and exit 130, not die on a progress line."""
+    master, slave = pty.openpty()
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "200", *TINY],
+        stdin=subprocess.DEVNULL,
+        stdout=slave,
+        stderr=slave,
+    )
+    os.close(slave)
+    os.set_blocking(master, False)
+    deadline = time.time() + 120
+    while not (cut / "checkpoints" / "latest.pt").exists():  # drain the terminal until epoch 1 is saved
+        assert time.time() < deadline and proc.poll() is None
+        with contextlib.suppress(BlockingIOError, OSError):
+            os.read(master, 65536)
+        time.sleep(0.02)
+    os.close(master)  # the terminal is gone
+    proc.send_signal(signal.SIGHUP)
+    assert proc.wait(timeout=120) == 130
+    state = checkpoint.load(cut / "checkpoints" / "latest.pt")
+    assert state["partial_epoch"] is not None or state["epoch"] >= 1
+    assert main(["train", "--resume", str(cut), "--epochs", str(state["epoch"] + 1), "--quiet"]) == 0
+
+
+def test_an_ignored_sighup_leaves_the_run_going(tmp_path):
+    """``nohup chac train``: whoever ran it asked for the run to outlive the terminal."""
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(run), "--epochs", "3", "--quiet", *TINY],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN),
+    )
+    deadline = time.time() + 120
+    while not (run / "progress.csv").exists():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert len(rows(run)) == 3
 
 
 class NaNAfterSteps(PointFourRoomsEnv):

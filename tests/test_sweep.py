@@ -146,7 +146,7 @@ def _wait_for_runs(sweep_dir: Path, proc: subprocess.Popen, n: int) -> None:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("how", ["ctrl-c to the group", "sigterm to the parent"])
+@pytest.mark.parametrize("how", ["ctrl-c to the group", "sigterm to the parent", "hangup to the group"])
 def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
     sweep_dir = tmp_path / "s"
     proc = _start_sweep(sweep_dir)
@@ -154,6 +154,8 @@ def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
     started = time.time()
     if how.startswith("ctrl-c"):
         os.killpg(proc.pid, signal.SIGINT)
+    elif how.startswith("hangup"):  # a closed terminal signals its whole foreground group
+        os.killpg(proc.pid, signal.SIGHUP)
     else:
         os.kill(proc.pid, signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
@@ -172,6 +174,25 @@ def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
     # The same command continues: the stopped runs resume, the others start.
     logs = [p.read_text() for p in sweep_dir.glob("*/train.log")]
     assert all("epoch   1" in log for log in logs)  # the workers' per-epoch lines
+
+
+def test_a_sweep_under_nohup_outlives_its_terminal(tmp_path):
+    """``nohup chac sweep``: a SIGHUP to the whole group stops nothing, and the sweep finishes."""
+    sweep_dir = tmp_path / "s"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chac.cli", "sweep", "--sweep-dir", str(sweep_dir), "--workers", "2",
+         "--eta", "1,0.5", "--seeds", "0", "--epochs", "2", *tiny_args(train_episodes=8)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN),
+    )
+    _wait_for_runs(sweep_dir, proc, 2)
+    os.killpg(proc.pid, signal.SIGHUP)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert len(list(sweep_dir.glob("*/finished.json"))) == 2
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -204,18 +225,21 @@ it by about three minutes (measured), then end by themselves; they run no chac c
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("how", ["ctrl-c to the group", "sigkill to the parent"])
+@pytest.mark.parametrize("how", ["ctrl-c to the group", "hangup to the group", "sigkill to the parent"])
 def test_a_ray_sweep_stops_on_one_signal_and_its_trials_end_with_it(tmp_path, how):
     pytest.importorskip("ray")
     sweep_dir = tmp_path / "s"
     proc = _start_sweep(sweep_dir, "--backend", "ray")
     _wait_for_runs(sweep_dir, proc, 2)
     started = time.time()
-    os.killpg(proc.pid, signal.SIGINT) if how.startswith("ctrl-c") else os.kill(proc.pid, signal.SIGKILL)
+    if how.startswith("sigkill"):
+        os.kill(proc.pid, signal.SIGKILL)
+    else:
+        os.killpg(proc.pid, signal.SIGINT if how.startswith("ctrl-c") else signal.SIGHUP)
     _, err = proc.communicate(timeout=90)
     assert time.time() - started < 60  # the issue: a sweep stops within a minute
     deadline = time.time() + 60
-    if how.startswith("ctrl-c"):
+    if not how.startswith("sigkill"):
         assert proc.returncode == 130, err
         lines = err.strip().splitlines()
         assert "Traceback" not in err and len(lines) <= 2, err

@@ -20,6 +20,7 @@ from typing import Any, NoReturn
 from chac.checkpoint import CheckpointError
 from chac.config import FIELD_TYPES, ConfigError, Floats, TrainConfig, coerce, field_docs, load_config_file
 from chac.errors import EnvFault, NonFiniteError, RunFault, SweepInterrupted, TrainingInterrupted
+from chac.stop_signals import outlive_the_terminal
 
 EXIT_USAGE = 2
 
@@ -398,6 +399,12 @@ COMMANDS = {"train": _train, "eval": _eval, "plot": _plot, "report": _report, "s
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # A closed terminal stops a run like SIGTERM does (SIGHUP); no print to it may end the run first.
+    with outlive_the_terminal():
+        return _run_command(argv)
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -12,7 +12,7 @@ class NonFiniteError(ArithmeticError):
 
 
 class TrainingInterrupted(Exception):
-    """Training stopped on SIGINT/SIGTERM after saving a checkpoint at an episode boundary."""
+    """Training stopped on SIGINT/SIGTERM/SIGHUP after saving a checkpoint at an episode boundary."""
 
     def __init__(self, run_dir: str, epoch: int, episode: int):
         super().__init__(f"checkpoint saved after episode {episode} of epoch {epoch}")
@@ -22,7 +22,7 @@ class TrainingInterrupted(Exception):
 
 
 class SweepInterrupted(Exception):
-    """A sweep stopped on SIGINT/SIGTERM: no queued run started, the running ones checkpointed."""
+    """A sweep stopped on SIGINT/SIGTERM/SIGHUP: no queued run started, the running ones checkpointed."""
 
     def __init__(self, sweep_dir: str, finished: int, stopped: int, not_started: int):
         super().__init__(

@@ -1,9 +1,10 @@
-"""Stopping a run cleanly on SIGINT/SIGTERM: the first signal asks for a checkpoint at the next
-episode boundary, a second SIGINT aborts at once."""
+"""Stopping a run cleanly on SIGINT, SIGTERM or SIGHUP: the first signal asks for a checkpoint at
+the next episode boundary, a second SIGINT aborts at once."""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import signal
 import sys
@@ -11,10 +12,90 @@ import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
+STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+"""The signals that stop a run or a sweep cleanly: Ctrl-C, a pre-emption, and (where the platform
+has it) a closed terminal or a dropped ssh session."""
+
+
+def install_stop_handler(handler: Callable[[int, Any], None]) -> dict[int, Any]:
+    """Set ``handler`` for :data:`STOP_SIGNALS` and return the handlers it replaced.
+
+    A SIGHUP that is ignored (``nohup chac train``) stays ignored: whoever ran it asked for the
+    run to go on after the terminal closes."""
+    sighup = getattr(signal, "SIGHUP", None)
+    previous = {}
+    for sig in STOP_SIGNALS:
+        if sig == sighup and signal.getsignal(sig) == signal.SIG_IGN:
+            continue
+        previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def restore_handlers(previous: dict[int, Any]) -> None:
+    """Put back the handlers :func:`install_stop_handler` replaced."""
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
+class HangupProofStream:
+    """A standard stream that outlives its terminal. After a hangup (a closed terminal, a dropped
+    ssh session) every write to it fails with EIO; a progress line would then end the run before
+    the SIGHUP's checkpoint. Instead the first such write points the descriptor at /dev/null and
+    the text is dropped; everything else is the wrapped stream's."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def _hung_up(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError as e:
+            if e.errno != errno.EIO:
+                raise
+            self._hung_up()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError as e:
+            if e.errno != errno.EIO:
+                raise
+            self._hung_up()
+            with contextlib.suppress(OSError):
+                self._stream.flush()  # what was buffered goes to /dev/null
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def outlive_the_terminal() -> Iterator[None]:
+    """While inside, ``sys.stdout`` and ``sys.stderr`` that are terminals survive a hangup
+    (:class:`HangupProofStream`); streams that are files or pipes are left as they are."""
+    saved = sys.stdout, sys.stderr
+    for name in ("stdout", "stderr"):
+        stream = getattr(sys, name)
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            if stream.isatty() and not isinstance(stream, HangupProofStream):
+                setattr(sys, name, HangupProofStream(stream))
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = saved
+
 
 @contextlib.contextmanager
 def graceful_stop(requested: Callable[[], bool], request: Callable[[], None]) -> Iterator[None]:
-    """While inside, the first SIGINT/SIGTERM calls ``request()`` (the trainer then saves a
+    """While inside, the first of :data:`STOP_SIGNALS` calls ``request()`` (the trainer then saves a
     checkpoint at the next episode boundary); once ``requested()``, a SIGINT raises
     KeyboardInterrupt (the checkpoint of the last epoch stays). Off the main thread (where
     signal handlers cannot be set) it does nothing."""
@@ -26,18 +107,17 @@ def graceful_stop(requested: Callable[[], bool], request: Callable[[], None]) ->
         if requested():
             if signum == signal.SIGINT:
                 raise KeyboardInterrupt
-            return  # a repeated SIGTERM (a sweep sends one every second until the run stops)
+            return  # a repeated SIGTERM (a sweep sends one every second until the run stops) or SIGHUP
         request()
         print_in_signal_handler(
             "chac: stopping after this episode to save a checkpoint (Ctrl-C again to abort without it)"
         )
 
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = install_stop_handler(request_stop)
     try:
         yield
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_handlers(previous)
 
 
 def print_in_signal_handler(message: str) -> None:

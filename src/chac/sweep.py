@@ -17,9 +17,10 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import resource_tracker
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,11 @@ from chac.config import (
 from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
 from chac.run_lock import RunLock
-from chac.stop_signals import print_in_signal_handler
+from chac.stop_signals import (
+    install_stop_handler,
+    print_in_signal_handler,
+    restore_handlers,
+)
 from chac.trainer import Trainer
 
 MAX_SEEDS = 10_000
@@ -276,7 +281,7 @@ def _forward_stop(stop_requested: Callable[[], bool], trainer: Trainer, done: th
 _TRAINING = threading.Event()
 """In a worker: set while a run trains (an orphaned worker waits for its checkpoint, then ends)."""
 _STOPPED = threading.Event()
-"""In a worker: set by a SIGINT/SIGTERM between runs, or once a run was interrupted."""
+"""In a worker: set by a stop signal between runs, or once a run was interrupted."""
 
 
 def _mark_stopped(signum: int, frame: Any) -> None:
@@ -286,7 +291,7 @@ def _mark_stopped(signum: int, frame: Any) -> None:
 _PARENT: int | None = None
 """In a worker: the sweep's process id."""
 _STOP: Any = None
-"""In a worker: the sweep's stop event (set on SIGINT/SIGTERM); no run starts once it is set."""
+"""In a worker: the sweep's stop event (set on SIGINT, SIGTERM or SIGHUP); no run starts once it is set."""
 
 
 def _watch_parent(parent: int, stop: Any) -> None:
@@ -300,13 +305,13 @@ def _watch_parent(parent: int, stop: Any) -> None:
             libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):
             pass
-    # Between runs a SIGINT/SIGTERM only marks the worker as stopping (a worker dying there would
-    # break the pool and take the running ones with it); the trainer catches both while it trains.
+    # Between runs a stop signal (SIGINT, SIGTERM, SIGHUP) only marks the worker as stopping (a
+    # worker dying there would break the pool and take the running ones with it); the trainer
+    # catches them while it trains.
     # The sweep stops the runs with SIGTERM, sent again every second until they have stopped.
     global _STOP, _PARENT
     _STOP, _PARENT = stop, parent
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _mark_stopped)
+    install_stop_handler(_mark_stopped)
     if os.getppid() != parent:  # the parent died before the death signal was armed
         os._exit(1)
 
@@ -323,15 +328,37 @@ def _watch_parent(parent: int, stop: Any) -> None:
     threading.Thread(target=poll, name="chac-parent-watch", daemon=True).start()
 
 
+@contextlib.contextmanager
+def _deaf_to_hangups() -> Iterator[None]:
+    """SIGHUP ignored while inside, so that the helper processes started here inherit that.
+
+    A closed terminal sends SIGHUP to its whole process group. The sweep's own processes turn it
+    into a clean stop; helpers that are not chac's would die of it and take the sweep with them:
+    multiprocessing's resource tracker (which ignores only SIGINT and SIGTERM) and Ray's local
+    processes. Their stop comes from the sweep instead."""
+    sighup = getattr(signal, "SIGHUP", None)
+    if sighup is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(sighup, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(sighup, previous)
+
+
 def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
     """Each run in its own process, ``workers`` at a time.
 
-    The first SIGINT or SIGTERM stops the sweep: no queued run starts, the running ones are asked
+    The first SIGINT, SIGTERM or SIGHUP stops the sweep: no queued run starts, the running ones are asked
     (SIGTERM) to checkpoint at their next episode boundary, and once they have,
     :class:`SweepInterrupted` is raised. Workers never outlive the sweep (see :func:`_watch_parent`).
     """
     results: list[dict[str, Any]] = []
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter per worker (torch, MuJoCo)
+    if os.name == "posix":
+        with _deaf_to_hangups():
+            resource_tracker.ensure_running()  # the stop event needs it; started here, it outlives a hangup
     stop_event = ctx.Event()
     pool = ProcessPoolExecutor(
         max_workers=workers, mp_context=ctx, initializer=_watch_parent, initargs=(os.getpid(), stop_event)
@@ -354,8 +381,7 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
         stop_workers()
 
     main_thread = threading.current_thread() is threading.main_thread()
-    signals = (signal.SIGINT, signal.SIGTERM)
-    previous = {sig: signal.signal(sig, request_stop) for sig in signals} if main_thread else {}
+    previous = install_stop_handler(request_stop) if main_thread else {}
     stopped = not_started = 0
     try:
         for c in configs:
@@ -385,8 +411,7 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
                     _report_line(result)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_handlers(previous)
     if stopping.is_set():
         not_started += sum(1 for f in futures if f.cancelled())
         sweep_dir = str(Path(configs[0].run_dir).parent) if configs else ""
@@ -397,7 +422,7 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
 def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> list[dict[str, Any]]:
     """The same grid through Ray Tune (one CPU per run), on a cluster or on local Ray.
 
-    Stops like :func:`run_local`: the first SIGINT or SIGTERM sets a flag (a small Ray actor) that
+    Stops like :func:`run_local`: the first SIGINT, SIGTERM or SIGHUP sets a flag (a small Ray actor) that
     every trial polls; a running trial then checkpoints at its next episode boundary, a queued one
     returns without training, and :class:`SweepInterrupted` is raised once all have. Tune's own
     SIGINT handler, which would end the trials without a checkpoint, is switched off. The trials
@@ -426,19 +451,18 @@ def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> li
         stopping.set()
 
     main_thread = threading.current_thread() is threading.main_thread()
-    signals = (signal.SIGINT, signal.SIGTERM)
-    previous = {sig: signal.signal(sig, request_stop) for sig in signals} if main_thread else {}
+    previous = install_stop_handler(request_stop) if main_thread else {}
     try:
         try:
-            ray.init(**init_args)
+            with _deaf_to_hangups():  # Ray's local processes (raylet, trial workers) inherit it
+                ray.init(**init_args)
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise ConfigError(f"cannot start or reach Ray at {address or 'local'}: {e}") from None
         results = _fit_on_ray(ray, tune, configs, stopping)
     finally:
         with contextlib.suppress(Exception):
             ray.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_handlers(previous)
     finished = [r for r in results if r["status"] not in ("stopped", "not started")]
     if stopping.is_set():
         stopped = sum(r["status"] == "stopped" for r in results)

@@ -249,7 +249,7 @@ class Trainer:
     def run_epoch(self, epoch: int) -> dict[str, float]:
         """One epoch of training and test episodes; returns its metrics row.
 
-        After a stop request (SIGINT/SIGTERM) it saves a checkpoint at the next episode boundary,
+        After a stop request (SIGINT/SIGTERM/SIGHUP) it saves a checkpoint at the next episode boundary,
         holding the epoch's episodes so far, and raises :class:`TrainingInterrupted`; a resumed
         run continues the epoch from there.
         """
@@ -278,7 +278,7 @@ class Trainer:
 
     def request_stop(self) -> None:
         """Ask the run to stop: a checkpoint at the next episode boundary, then
-        :class:`TrainingInterrupted` (what the first SIGINT/SIGTERM does; callable from any thread)."""
+        :class:`TrainingInterrupted` (what the first SIGINT/SIGTERM/SIGHUP does; callable from any thread)."""
         self._stop_requested = True
 
     def train(self) -> list[dict[str, float]]:
@@ -310,7 +310,7 @@ class Trainer:
             self._mark_finished()
             return self.history
         with (
-            # The first SIGINT/SIGTERM calls request_stop; a second SIGINT aborts at once.
+            # The first SIGINT/SIGTERM/SIGHUP calls request_stop; a second SIGINT aborts at once.
             graceful_stop(lambda: self._stop_requested, self.request_stop),
             MetricsWriter(self.run_dir, self.columns, self.history, c) as writer,
         ):
