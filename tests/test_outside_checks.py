@@ -129,6 +129,19 @@ def test_a_malformed_finished_json_counts_as_unfinished(tmp_path, record):
     assert sweep.status(config) == "new"  # no traceback; a checkpoint would make it "interrupted"
 
 
+@pytest.mark.parametrize("damage", ["cut short", "emptied"])
+def test_a_report_over_a_last_row_without_the_metric_is_one_line(run_copy, capsys, damage):
+    """Not a table of nan: the run is named (a row cut short, or a run without test episodes)."""
+    progress = run_copy / "progress.csv"
+    header, *rows = progress.read_text().splitlines()
+    at = header.split(",").index("test/success")
+    values = rows[-1].split(",")
+    values = values[:at] if damage == "cut short" else [*values[:at], "", *values[at + 1 :]]
+    progress.write_text("\n".join([header, *rows[:-1], ",".join(values)]) + "\n")
+    assert main(["report", str(run_copy)]) == 2
+    one_line(capsys, str(progress), "no test/success value")
+
+
 # --- resume ---------------------------------------------------------------------------------------
 def test_resume_with_fewer_epochs_than_the_run_has_is_refused(run_copy, capsys):
     before = (run_copy / "config.toml").read_text()

@@ -327,6 +327,12 @@ def _report(args: argparse.Namespace) -> int:
     groups = group_runs(find_runs(args.paths), args.group_by)
     if any(args.metric not in r.rows[0] for rs in groups.values() for r in rs):
         raise ConfigError(f"--metric {args.metric!r} is not a column of every run's progress.csv")
+    for run in (r for rs in groups.values() for r in rs):
+        if math.isnan(run.rows[-1].get(args.metric, math.nan)):  # a row cut short or edited by hand
+            raise ConfigError(
+                f"{run.path / 'progress.csv'}: its last row has no {args.metric} value "
+                "(a run without test episodes, or a row cut short)"
+            )
     width = max(len("configuration"), *(len(k) for k in groups))
     # std: the sample std (n - 1 in the denominator), blank for a single run.
     print(f"{'configuration':<{width}}  runs  mean   std(s) IQM    95% CI (IQM)")
