@@ -131,7 +131,7 @@ def test_a_malformed_finished_json_counts_as_unfinished(tmp_path, record):
 
 @pytest.mark.parametrize("damage", ["cut short", "emptied"])
 def test_a_report_over_a_last_row_without_the_metric_is_one_line(run_copy, capsys, damage):
-    """Not a table of nan: the run is named (a row cut short, or a run without test episodes)."""
+    """Not a table of nan: the run is named (a row cut short, or an empty field)."""
     progress = run_copy / "progress.csv"
     header, *rows = progress.read_text().splitlines()
     at = header.split(",").index("test/success")

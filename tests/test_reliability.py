@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
+import fcntl
+import io
 import os
 import pty
+import re
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
@@ -18,6 +24,7 @@ import pytest
 import torch
 from conftest import tiny_args
 
+import chac
 from chac import checkpoint, losses
 from chac.cli import main
 from chac.envs.point_four_rooms import PointFourRoomsEnv
@@ -93,31 +100,81 @@ def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig):
     assert rows(cut) == rows(whole)
 
 
-def test_a_closed_terminal_stops_the_run_like_sigterm(tmp_path):
-    """A dropped ssh session: SIGHUP, and every later write to the terminal fails (EIO). The run
-    must still checkpoint the episodes so far and exit 130, not die on a progress line."""
+API_SCRIPT = """
+import sys
+import chac
+from chac.errors import TrainingInterrupted
+
+model = chac.CHAC(run_dir=sys.argv[1], train_episodes=8, test_episodes=2, pretrain_episodes=1,
+                  min_buffer=10, updates=2, batch_size=16, time_scales=(5, 5), hidden=(16, 16),
+                  forward_model_hidden=(16,))
+try:
+    model.learn(1600)
+except TrainingInterrupted:
+    sys.exit(130)
+"""
+"""A script of a user of the Python API, run in a terminal: it prints what the trainer prints."""
+
+
+@pytest.mark.parametrize("how", ["chac train", "Python API"])
+def test_a_closed_terminal_stops_the_run_like_sigterm(tmp_path, how):
+    """A dropped ssh session: the run's controlling terminal hangs up, the kernel sends SIGHUP, and
+    every later write to the terminal fails (EIO). The run must still save the episodes of the
+    epoch in progress and stop as on SIGTERM, not die on a progress line or its last message."""
     master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))  # tqdm draws nothing at 0x0
     cut = tmp_path / "cut"
+    command = (
+        ["-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "200", *TINY]
+        if how == "chac train"
+        else ["-c", API_SCRIPT, str(cut)]
+    )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(cut), "--epochs", "200", *TINY],
-        stdin=subprocess.DEVNULL,
+        [sys.executable, *command],
+        stdin=slave,
         stdout=slave,
         stderr=slave,
+        start_new_session=True,  # a session of its own, whose controlling terminal is the pty
+        preexec_fn=lambda: fcntl.ioctl(0, termios.TIOCSCTTY, 0),
     )
     os.close(slave)
     os.set_blocking(master, False)
+    shown = b""
     deadline = time.time() + 120
-    while not (cut / "checkpoints" / "latest.pt").exists():  # drain the terminal until epoch 1 is saved
-        assert time.time() < deadline and proc.poll() is None
+    # The terminal shows the progress bar of epoch 2 or later past its first episode: work to save.
+    while not re.search(rb"epoch (?:[2-9]|\d\d+): [^\r\n]*\| *[1-9]\d*/", shown):
+        assert time.time() < deadline and proc.poll() is None, shown[-500:]
         with contextlib.suppress(BlockingIOError, OSError):
-            os.read(master, 65536)
-        time.sleep(0.02)
-    os.close(master)  # the terminal is gone
-    proc.send_signal(signal.SIGHUP)
+            shown = (shown + os.read(master, 65536))[-4096:]
+        time.sleep(0.01)
+    os.close(master)  # the terminal is gone: the kernel sends the SIGHUP
     assert proc.wait(timeout=120) == 130
     state = checkpoint.load(cut / "checkpoints" / "latest.pt")
-    assert state["partial_epoch"] is not None or state["epoch"] >= 1
+    assert state["partial_epoch"] is not None or state["epoch"] >= 2  # epoch 2's episodes were kept
     assert main(["train", "--resume", str(cut), "--epochs", str(state["epoch"] + 1), "--quiet"]) == 0
+
+
+class HungUpTerminal(io.StringIO):
+    """A terminal after a hangup: still a terminal to isatty, but every write fails with EIO."""
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        raise OSError(errno.EIO, "Input/output error")
+
+    def flush(self) -> None:
+        raise OSError(errno.EIO, "Input/output error")
+
+
+def test_the_python_api_trains_on_through_a_hung_up_terminal(tmp_path, monkeypatch):
+    """Its progress lines and bars are dropped, not raised (a user's own prints are theirs)."""
+    monkeypatch.setattr(sys, "stdout", HungUpTerminal())
+    monkeypatch.setattr(sys, "stderr", HungUpTerminal())
+    model = chac.CHAC(run_dir=str(tmp_path / "run"), train_episodes=3, test_episodes=2, pretrain_episodes=1,
+                      min_buffer=10, updates=2, batch_size=16, time_scales=(5, 5))
+    model.learn(6)
+    assert len(rows(tmp_path / "run")) == 2
 
 
 def test_an_ignored_sighup_leaves_the_run_going(tmp_path):

@@ -176,6 +176,44 @@ def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
     assert all("epoch   1" in log for log in logs)  # the workers' per-epoch lines
 
 
+def _spawned_workers(parent: int) -> list[int]:
+    """PIDs of the multiprocessing workers (``spawn_main``) whose parent is ``parent``."""
+    workers = []
+    for entry in Path("/proc").iterdir():
+        with contextlib.suppress(OSError, IndexError):
+            if (entry.name.isdigit() and b"spawn_main" in (entry / "cmdline").read_bytes()
+                    and (entry / "stat").read_text().rsplit(")", 1)[1].split()[1] == str(parent)):
+                workers.append(int(entry.name))
+    return workers
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
+def test_a_signal_while_the_workers_start_stops_the_sweep(tmp_path, sig):
+    """The workers exist but have not set their handlers yet (they are importing torch): a signal
+    to the group must not kill them, which broke the pool and, with the queued runs cancelled,
+    hung Python 3.11's pool for good (gh-107219)."""
+    sweep_dir = tmp_path / "s"
+    proc = _start_sweep(sweep_dir)
+    deadline = time.time() + 60
+    while len(_spawned_workers(proc.pid)) < 2:
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.02)
+    os.killpg(proc.pid, sig)
+    try:
+        _, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail("the sweep still ran 60 s after the signal")
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "8 never started" in err, err
+    deadline = time.time() + 10
+    while _group_alive(proc.pid) and time.time() < deadline:
+        time.sleep(0.2)
+    assert _group_alive(proc.pid) == []
+
+
 def test_a_sweep_under_nohup_outlives_its_terminal(tmp_path):
     """``nohup chac sweep``: a SIGHUP to the whole group stops nothing, and the sweep finishes."""
     sweep_dir = tmp_path / "s"

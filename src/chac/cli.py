@@ -331,7 +331,7 @@ def _report(args: argparse.Namespace) -> int:
         if math.isnan(run.rows[-1].get(args.metric, math.nan)):  # a row cut short or edited by hand
             raise ConfigError(
                 f"{run.path / 'progress.csv'}: its last row has no {args.metric} value "
-                "(a run without test episodes, or a row cut short)"
+                "(the field is empty, or the row is cut short)"
             )
     width = max(len("configuration"), *(len(k) for k in groups))
     # std: the sample std (n - 1 in the denominator), blank for a single run.

@@ -9,7 +9,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
@@ -62,6 +62,10 @@ class HangupProofStream:
                 raise
             self._hung_up()
             return len(text)
+
+    def writelines(self, lines: Iterable[str]) -> None:
+        for line in lines:
+            self.write(line)
 
     def flush(self) -> None:
         try:

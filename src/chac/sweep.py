@@ -40,6 +40,7 @@ from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
 from chac.run_lock import RunLock
 from chac.stop_signals import (
+    STOP_SIGNALS,
     install_stop_handler,
     print_in_signal_handler,
     restore_handlers,
@@ -312,6 +313,8 @@ def _watch_parent(parent: int, stop: Any) -> None:
     global _STOP, _PARENT
     _STOP, _PARENT = stop, parent
     install_stop_handler(_mark_stopped)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # blocked by run_local while it spawned us
     if os.getppid() != parent:  # the parent died before the death signal was armed
         os._exit(1)
 
@@ -330,21 +333,24 @@ def _watch_parent(parent: int, stop: Any) -> None:
 
 @contextlib.contextmanager
 def _deaf_to_hangups() -> Iterator[None]:
-    """SIGHUP ignored while inside, so that the helper processes started here inherit that.
+    """SIGHUP blocked while inside, so that the helper processes started here inherit that.
 
     A closed terminal sends SIGHUP to its whole process group. The sweep's own processes turn it
     into a clean stop; helpers that are not chac's would die of it and take the sweep with them:
     multiprocessing's resource tracker (which ignores only SIGINT and SIGTERM) and Ray's local
-    processes. Their stop comes from the sweep instead."""
+    processes. Their stop comes from the sweep instead (a SIGHUP to the sweep while inside is
+    handled once it is unblocked, not lost)."""
     sighup = getattr(signal, "SIGHUP", None)
     if sighup is None or threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(sighup, signal.SIG_IGN)
+    # Blocked, not ignored: the helpers inherit the mask (deaf, as Ray makes its own processes deaf
+    # to SIGINT), while a hangup in the meantime stays pending for this process's own handler.
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {sighup})
     try:
         yield
     finally:
-        signal.signal(sighup, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
@@ -384,8 +390,17 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
     previous = install_stop_handler(request_stop) if main_thread else {}
     stopped = not_started = 0
     try:
-        for c in configs:
-            futures[pool.submit(run_one, c.to_dict())] = c
+        # The workers start with the stop signals blocked (they inherit the mask) until
+        # _watch_parent has set their handlers: one dying of a signal while it starts would break
+        # the pool, and with cancelled futures Python 3.11's pool then hangs (gh-107219).
+        can_block = main_thread and hasattr(signal, "pthread_sigmask")
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS) if can_block else None
+        try:
+            for c in configs:
+                futures[pool.submit(run_one, c.to_dict())] = c
+        finally:
+            if blocked is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         pending = set(futures)
         with tqdm(total=len(futures), desc="runs", unit="run", disable=not sys.stderr.isatty()) as bar:
             while pending:

@@ -40,7 +40,7 @@ from chac.progress import progress_bar
 from chac.replay_buffer import buffer_capacity  # noqa: F401  (benchmarks import it from here)
 from chac.run_lock import RunLock
 from chac.seeding import rng_state, set_rng_state, test_seed
-from chac.stop_signals import graceful_stop
+from chac.stop_signals import graceful_stop, outlive_the_terminal
 from chac.update_threads import SideBySideChoice, UpdateThreads, update_workers  # noqa: F401
 
 
@@ -293,7 +293,8 @@ class Trainer:
                 if self._lock is None:
                     self._lock = RunLock(self.run_dir)
                 self._lock.acquire()
-            return self._train_epochs()
+            with outlive_the_terminal():  # the Python API too: a closed terminal must not end it mid-print
+                return self._train_epochs()
         finally:
             self.close_update_threads()
             if self._lock is not None:
