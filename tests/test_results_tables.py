@@ -223,6 +223,48 @@ def test_the_fetch_collapse_paragraph_holds_in_the_committed_runs():
     assert round(arm0.column("level0/subgoal_success")[1], 2) == 0.93 and "(0.93 at 200 episodes)" in doc
 
 
+def test_the_ant_four_rooms_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, Ant four rooms: each number of its bullet, from the CSVs."""
+    from chac.results import find_runs
+
+    results = ROOT / "docs/results"
+    runs = {
+        ("hac" if float(r.config["eta"]) == 1 else "chac", int(r.config["seed"])): r
+        for r in find_runs([results / "curiosity/ant", results / "reproduction/ant_four_rooms"])
+        if r.config.get("curiosity_norm", "history") == "history"
+    }
+    assert sorted(runs) == [("chac", 0), ("chac", 1), ("chac", 2), ("hac", 0), ("hac", 1), ("hac", 2)]
+    final = {key: r.rows[-1]["test/success"] for key, r in runs.items()}
+    assert [final["hac", s] for s in range(3)] == [0.68, 0.0, 0.24]
+    assert [final["chac", s] for s in range(3)] == [0.0, 0.6, 0.52]
+    success = {key: _success_by_episode(r) for key, r in runs.items()}
+    assert set(success["hac", 1].values()) == set(success["chac", 0].values()) == {0.0}
+    assert all(len(r.rows) == 20 for r in runs.values())
+
+    def first_at_half(key):
+        return min(ep for ep, v in success[key].items() if v >= 0.5)
+
+    learned = (("hac", 0), ("hac", 2), ("chac", 1), ("chac", 2))
+    assert [first_at_half(key) for key in learned] == [1800, 900, 900, 1500]
+    p90 = [max(runs["chac", s].column(f"level{level}/curiosity_p90")) for s in range(3) for level in (0, 1)]
+    assert max(p90[0::2]) < -0.955 and max(p90[1::2]) < -0.935 and round(max(p90[1::2]), 2) == -0.94
+    hours = {key: round(r.rows[-1]["wall_time"] / 3600, 1) for key, r in runs.items()}
+    assert (hours["hac", 2], hours["chac", 2]) == (1.1, 1.7)
+    assert (min(hours["hac", 0], hours["hac", 1]), max(hours["hac", 0], hours["hac", 1])) == (1.4, 1.6)
+    assert (min(hours["chac", 0], hours["chac", 1]), max(hours["chac", 0], hours["chac", 1])) == (2.2, 2.7)
+    doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
+    for claim in (
+        "HAC's seeds ended at 0.68, 0.00 and 0.24, CHAC eta 0.5's at 0.00, 0.60 and 0.52: 0.31 [0.00, 0.68] "
+        "against 0.37 [0.00, 0.60]",
+        "(HAC seed 1, CHAC seed 0)",
+        "at 1,800 and 900 episodes with HAC (seeds 0 and 2) and at 900 and 1,500 with CHAC (seeds 1 and 2)",
+        "at most -0.96 at level 0 and -0.94 at level 1",
+        "Seeds 2 took 1.1 (HAC) and 1.7 (CHAC) hours",
+        "1.4 to 1.6 and 2.2 to 2.7",
+    ):
+        assert claim in doc, claim
+
+
 def test_the_ant_four_rooms_prose_holds_in_the_committed_runs():
     """curiosity.md section 3 (which run reached what by 500 and 600 episodes) and the README's wall
     time per episode of the earlier Ant four rooms runs."""
@@ -403,15 +445,22 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     assert round(max(swings.values()), 2) == 0.68 and max(swings, key=swings.get).endswith("hac__1")
 
 
-@pytest.mark.parametrize(("folder", "label"), [("ur5_reacher", "UR5 (v1)"), ("ant_reacher", "Ant reacher")])
-def test_the_readmes_seconds_per_episode_are_the_committed_runs(folder, label):
+@pytest.mark.parametrize(
+    ("folders", "label"),
+    [
+        (["reproduction/ur5_reacher"], "UR5 (v1)"),
+        (["reproduction/ant_reacher"], "Ant reacher"),
+        (["curiosity/ant", "reproduction/ant_four_rooms"], "Ant four rooms"),  # the table's runs
+    ],
+)
+def test_the_readmes_seconds_per_episode_are_the_committed_runs(folders, label):
     """README, "Reproducing the paper": the wall time per training episode of a task's reproduction
-    runs that reached 2,000 episodes."""
+    runs (with the `history` normaliser) that reached 2,000 episodes."""
     from chac.results import find_runs
 
     per_episode = {1.0: [], 0.5: []}
-    for run in find_runs([ROOT / "docs/results/reproduction" / folder]):
-        if run.rows[-1]["episodes"] == 2000:
+    for run in find_runs([ROOT / "docs/results" / folder for folder in folders]):
+        if run.rows[-1]["episodes"] == 2000 and run.config.get("curiosity_norm", "history") == "history":
             per_episode[float(run.config["eta"])].append(run.rows[-1]["wall_time"] / 2000)
 
     def span(values: list[float]) -> str:
