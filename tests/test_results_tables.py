@@ -631,3 +631,42 @@ def test_the_ant_reacher_statement_holds_in_the_committed_run():
         assert max(p90) < -0.955
     assert "reached 0.5 test success at 1,000 episodes, each HAC seed at 600" in doc
     assert "the per-epoch p90 of r_c at most -0.96 at both levels in every epoch" in doc
+
+
+def test_the_readmes_summary_of_the_results_table_follows_the_table():
+    """README: each task's final test success, as the results table (docs/results/README.md, itself
+    recomputed from the CSVs) has it, and each verdict as the table's bullet for the task says."""
+    results = (ROOT / "docs/results/README.md").read_text(encoding="utf-8")
+    iqm = {}
+    for line in results.split("<!-- table:results -->")[1].split("<!-- /table -->")[0].splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 8 and re.fullmatch(r"[\d.]+ \[[\d.]+, [\d.]+\]", cells[6]):
+            iqm[cells[0], cells[1]] = cells[6].split()[0]
+    readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    hac, chac = "HAC (eta 1)", "CHAC eta 0.5"
+    twin = "CoppeliaSim reacher (MuJoCo twin)"
+    for claim in (
+        f"Ant reacher HAC {iqm['Ant reacher', hac]} and CHAC eta 0.5 {iqm['Ant reacher', chac]}",
+        f"Ant four rooms HAC {iqm['Ant four rooms', hac]} and CHAC eta 0.5 {iqm['Ant four rooms', chac]}",
+        f"UR5 reacher HAC {iqm['UR5 reacher', hac]} and CHAC eta 0.5 {iqm['UR5 reacher', chac]}",
+        f"Fetch reacher HAC {iqm['Fetch reacher', hac]} (the paper: at most 0.12; reproduced)",
+        f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable)",
+        f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable)",
+        "(the paper: about 0.9 both; reproduced)",
+        "(the paper: 0.4-0.5 and 0.65-0.8; not decidable at three seeds)",
+    ):
+        assert claim in readme, claim
+    bullets = " ".join(results.split())
+    for verdict in (
+        "**Ant reacher: reproduced",
+        "**Ant four rooms: not decidable at three seeds",
+        "**UR5 reacher: not decidable",
+        "**Fetch reacher: HAC's number is reproduced",
+        "**Causal dependency: HAC with raw inputs is not decidable",
+        "**CoppeliaSim reacher's MuJoCo twin: HAC with raw inputs is unstable",
+    ):
+        assert verdict in bullets, verdict
+    # What is still to run: the table's CHAC rows with the paper's inputs that have no seeds yet.
+    missing = re.findall(r"^\| ([^|]+) \| CHAC eta [\d.]+ \| none yet \|", results, flags=re.M)
+    assert sorted(m.strip() for m in missing) == sorted(["Fetch reacher", "Causal dependency", twin])
+    assert "CHAC with the paper's inputs on the last three is still to run" in readme
