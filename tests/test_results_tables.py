@@ -233,10 +233,10 @@ def test_the_ant_four_rooms_statement_holds_in_the_committed_runs():
         for r in find_runs([results / "curiosity/ant", results / "reproduction/ant_four_rooms"])
         if r.config.get("curiosity_norm", "history") == "history"
     }
-    assert sorted(runs) == [("chac", s) for s in range(3)] + [("hac", s) for s in range(4)]
+    assert sorted(runs) == [("chac", s) for s in range(4)] + [("hac", s) for s in range(5)]
     final = {key: r.rows[-1]["test/success"] for key, r in runs.items()}
-    assert [final["hac", s] for s in range(4)] == [0.68, 0.0, 0.24, 0.24]
-    assert [final["chac", s] for s in range(3)] == [0.0, 0.6, 0.52]
+    assert [final["hac", s] for s in range(5)] == [0.68, 0.0, 0.24, 0.24, 0.56]
+    assert [final["chac", s] for s in range(4)] == [0.0, 0.6, 0.52, 0.8]
     success = {key: _success_by_episode(r) for key, r in runs.items()}
     assert set(success["hac", 1].values()) == set(success["chac", 0].values()) == {0.0}
     assert all(len(r.rows) == 20 for r in runs.values())
@@ -244,23 +244,25 @@ def test_the_ant_four_rooms_statement_holds_in_the_committed_runs():
     def first_at_half(key):
         return min(ep for ep, v in success[key].items() if v >= 0.5)
 
-    learned = (("hac", 0), ("hac", 2), ("hac", 3), ("chac", 1), ("chac", 2))
-    assert [first_at_half(key) for key in learned] == [1800, 900, 1900, 900, 1500]
-    p90 = [max(runs["chac", s].column(f"level{level}/curiosity_p90")) for s in range(3) for level in (0, 1)]
-    assert max(p90[0::2]) < -0.955 and max(p90[1::2]) < -0.935 and round(max(p90[1::2]), 2) == -0.94
+    learned = (("hac", 0), ("hac", 2), ("hac", 3), ("hac", 4), ("chac", 1), ("chac", 2), ("chac", 3))
+    assert [first_at_half(key) for key in learned] == [1800, 900, 1900, 1200, 900, 1500, 1800]
+    p90 = [max(runs["chac", s].column(f"level{level}/curiosity_p90")) for s in range(4) for level in (0, 1)]
+    assert max(p90[0::2]) < -0.955 and max(p90[1::2]) < -0.925 and round(max(p90[1::2]), 2) == -0.93
     hours = {key: round(r.rows[-1]["wall_time"] / 3600, 1) for key, r in runs.items()}
-    assert (hours["hac", 2], hours["hac", 3], hours["chac", 2]) == (1.1, 1.0, 1.7)
+    assert [hours["hac", s] for s in (2, 3, 4)] == [1.1, 1.0, 0.7]
+    assert [hours["chac", s] for s in (2, 3)] == [1.7, 1.3]
     assert (min(hours["hac", 0], hours["hac", 1]), max(hours["hac", 0], hours["hac", 1])) == (1.4, 1.6)
     assert (min(hours["chac", 0], hours["chac", 1]), max(hours["chac", 0], hours["chac", 1])) == (2.2, 2.7)
     doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
     for claim in (
-        "HAC's seeds ended at 0.68, 0.00, 0.24 and 0.24, CHAC eta 0.5's at 0.00, 0.60 and 0.52: "
-        "0.24 [0.00, 0.68] against 0.37 [0.00, 0.60]",
+        "HAC's seeds ended at 0.68, 0.00, 0.24, 0.24 and 0.56: 0.35 [0.08, 0.64],",
+        "CHAC eta 0.5's ended at 0.00, 0.60, 0.52 and 0.80: 0.56 [0.00, 0.80],",
         "(HAC seed 1, CHAC seed 0)",
-        "at 1,800, 900 and 1,900 episodes with HAC (seeds 0, 2 and 3) and at 900 and 1,500 with CHAC "
-        "(seeds 1 and 2)",
-        "at most -0.96 at level 0 and -0.94 at level 1",
-        "HAC seeds 2 and 3 took 1.1 and 1.0 hours, CHAC seed 2 1.7",
+        "CHAC seed 4 is the run still missing",
+        "at 1,800, 900, 1,900 and 1,200 episodes with HAC (seeds 0, 2, 3 and 4) and at 900, 1,500 and "
+        "1,800 with CHAC (seeds 1, 2 and 3)",
+        "at most -0.96 at level 0 and -0.93 at level 1",
+        "HAC seeds 2, 3 and 4 took 1.1, 1.0 and 0.7 hours, CHAC seeds 2 and 3 1.7 and 1.3",
         "1.4 to 1.6 (HAC) and 2.2 to 2.7 (CHAC)",
     ):
         assert claim in doc, claim
@@ -654,13 +656,13 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable)",
         "(the paper: about 0.9 both; reproduced)",
-        "(the paper: 0.4-0.5 and 0.65-0.8; not decidable at four and three seeds)",
+        "(the paper: 0.4-0.5 and 0.65-0.8; HAC's reproduced at five seeds, CHAC not decidable at four)",
     ):
         assert claim in readme, claim
     bullets = " ".join(results.split())
     for verdict in (
         "**Ant reacher: reproduced",
-        "**Ant four rooms: not decidable at four seeds of HAC and three of CHAC",
+        "**Ant four rooms: HAC's number is reproduced at five seeds; CHAC is not decidable at four",
         "**UR5 reacher: not decidable",
         "**Fetch reacher: HAC's number is reproduced",
         "**Causal dependency: HAC with raw inputs is not decidable",
