@@ -39,6 +39,22 @@ def restore_handlers(previous: dict[int, Any]) -> None:
         signal.signal(sig, handler)
 
 
+@contextlib.contextmanager
+def signals_blocked(signals: Iterable[int]) -> Iterator[None]:
+    """``signals`` blocked in this thread while inside: processes started here inherit the mask
+    (they cannot die of them before they set handlers of their own), and one sent meanwhile stays
+    pending for this process's handler, not lost. A no-op off the main thread or without
+    ``pthread_sigmask``."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, set(signals))
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 class HangupProofStream:
     """A standard stream that outlives its terminal. After a hangup (a closed terminal, a dropped
     ssh session) every write to it fails with EIO; a progress line would then end the run before

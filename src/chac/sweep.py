@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import resource_tracker
@@ -44,6 +44,7 @@ from chac.stop_signals import (
     install_stop_handler,
     print_in_signal_handler,
     restore_handlers,
+    signals_blocked,
 )
 from chac.trainer import Trainer
 
@@ -331,26 +332,11 @@ def _watch_parent(parent: int, stop: Any) -> None:
     threading.Thread(target=poll, name="chac-parent-watch", daemon=True).start()
 
 
-@contextlib.contextmanager
-def _deaf_to_hangups() -> Iterator[None]:
-    """SIGHUP blocked while inside, so that the helper processes started here inherit that.
-
-    A closed terminal sends SIGHUP to its whole process group. The sweep's own processes turn it
-    into a clean stop; helpers that are not chac's would die of it and take the sweep with them:
-    multiprocessing's resource tracker (which ignores only SIGINT and SIGTERM) and Ray's local
-    processes. Their stop comes from the sweep instead (a SIGHUP to the sweep while inside is
-    handled once it is unblocked, not lost)."""
-    sighup = getattr(signal, "SIGHUP", None)
-    if sighup is None or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    # Blocked, not ignored: the helpers inherit the mask (deaf, as Ray makes its own processes deaf
-    # to SIGINT), while a hangup in the meantime stays pending for this process's own handler.
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {sighup})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+_HANGUP = tuple(sig for sig in STOP_SIGNALS if sig.name == "SIGHUP")
+"""Blocked while the sweep starts helpers that are not chac's: a closed terminal sends SIGHUP to
+the whole process group, and multiprocessing's resource tracker (which ignores only SIGINT and
+SIGTERM) and Ray's local processes would die of it and take the sweep with them. Their stop comes
+from the sweep instead."""
 
 
 def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
@@ -363,7 +349,7 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
     results: list[dict[str, Any]] = []
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter per worker (torch, MuJoCo)
     if os.name == "posix":
-        with _deaf_to_hangups():
+        with signals_blocked(_HANGUP):
             resource_tracker.ensure_running()  # the stop event needs it; started here, it outlives a hangup
     stop_event = ctx.Event()
     pool = ProcessPoolExecutor(
@@ -393,14 +379,9 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
         # The workers start with the stop signals blocked (they inherit the mask) until
         # _watch_parent has set their handlers: one dying of a signal while it starts would break
         # the pool, and with cancelled futures Python 3.11's pool then hangs (gh-107219).
-        can_block = main_thread and hasattr(signal, "pthread_sigmask")
-        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS) if can_block else None
-        try:
+        with signals_blocked(STOP_SIGNALS):
             for c in configs:
                 futures[pool.submit(run_one, c.to_dict())] = c
-        finally:
-            if blocked is not None:
-                signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         pending = set(futures)
         with tqdm(total=len(futures), desc="runs", unit="run", disable=not sys.stderr.isatty()) as bar:
             while pending:
@@ -469,7 +450,7 @@ def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> li
     previous = install_stop_handler(request_stop) if main_thread else {}
     try:
         try:
-            with _deaf_to_hangups():  # Ray's local processes (raylet, trial workers) inherit it
+            with signals_blocked(_HANGUP):  # Ray's local processes (raylet, trial workers) inherit it
                 ray.init(**init_args)
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise ConfigError(f"cannot start or reach Ray at {address or 'local'}: {e}") from None
