@@ -28,6 +28,7 @@ import chac
 from chac import checkpoint, losses
 from chac.cli import main
 from chac.envs.point_four_rooms import PointFourRoomsEnv
+from chac.stop_signals import outlive_the_terminal
 
 TINY = tiny_args(train_episodes=8, hidden="16,16", forward_model_hidden=16)
 
@@ -165,6 +166,23 @@ class HungUpTerminal(io.StringIO):
 
     def flush(self) -> None:
         raise OSError(errno.EIO, "Input/output error")
+
+
+class HungUpBytes(io.BytesIO):
+    def write(self, data: bytes) -> int:
+        raise OSError(errno.EIO, "Input/output error")
+
+
+def test_bytes_written_to_a_hung_up_terminal_are_dropped_too(monkeypatch):
+    """Code that writes bytes to ``sys.stdout.buffer`` meets the same dead terminal."""
+    terminal = HungUpTerminal()
+    terminal.buffer = HungUpBytes()
+    monkeypatch.setattr(sys, "stdout", terminal)
+    with outlive_the_terminal():
+        assert sys.stdout.buffer.write(b"epoch 3") == 7
+        sys.stdout.buffer.flush()
+        assert sys.stdout.write("epoch 3") == 7
+    assert sys.stdout is terminal
 
 
 def test_the_python_api_trains_on_through_a_hung_up_terminal(tmp_path, monkeypatch):

@@ -59,10 +59,18 @@ class HangupProofStream:
     """A standard stream that outlives its terminal. After a hangup (a closed terminal, a dropped
     ssh session) every write to it fails with EIO; a progress line would then end the run before
     the SIGHUP's checkpoint. Instead the first such write points the descriptor at /dev/null and
-    the text is dropped; everything else is the wrapped stream's."""
+    the text is dropped; everything else is the wrapped stream's. Its ``buffer`` (the binary
+    stream under a text one, where code writes bytes) is wrapped the same way."""
 
     def __init__(self, stream: Any) -> None:
         self._stream = stream
+        self._buffer: HangupProofStream | None = None
+
+    @property
+    def buffer(self) -> HangupProofStream:
+        if self._buffer is None:
+            self._buffer = HangupProofStream(self._stream.buffer)  # AttributeError for a binary stream
+        return self._buffer
 
     def _hung_up(self) -> None:
         with contextlib.suppress(OSError, ValueError):
@@ -70,7 +78,7 @@ class HangupProofStream:
             os.dup2(devnull, self._stream.fileno())
             os.close(devnull)
 
-    def write(self, text: str) -> int:
+    def write(self, text: str | bytes) -> int:
         try:
             return self._stream.write(text)
         except OSError as e:
@@ -79,7 +87,7 @@ class HangupProofStream:
             self._hung_up()
             return len(text)
 
-    def writelines(self, lines: Iterable[str]) -> None:
+    def writelines(self, lines: Iterable[str | bytes]) -> None:
         for line in lines:
             self.write(line)
 
