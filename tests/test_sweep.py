@@ -214,12 +214,17 @@ def test_a_signal_while_the_workers_start_stops_the_sweep(tmp_path, sig):
     assert _group_alive(proc.pid) == []
 
 
-def test_a_sweep_under_nohup_outlives_its_terminal(tmp_path):
-    """``nohup chac sweep``: a SIGHUP to the whole group stops nothing, and the sweep finishes."""
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_a_sweep_under_nohup_outlives_its_terminal(tmp_path, backend):
+    """``nohup chac sweep``: a SIGHUP to the whole group (Ray's processes included) stops nothing,
+    and the sweep finishes."""
+    if backend == "ray":
+        pytest.importorskip("ray")
     sweep_dir = tmp_path / "s"
     proc = subprocess.Popen(
         [sys.executable, "-m", "chac.cli", "sweep", "--sweep-dir", str(sweep_dir), "--workers", "2",
-         "--eta", "1,0.5", "--seeds", "0", "--epochs", "2", *tiny_args(train_episodes=8)],
+         "--backend", backend, "--eta", "1,0.5", "--seeds", "0", "--epochs", "2",
+         *tiny_args(train_episodes=8)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
