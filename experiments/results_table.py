@@ -8,7 +8,7 @@ budget) it finds the committed runs of those configurations (their progress.csv 
 under docs/results/reproduction/<task>/ and the task's other folders below), keeps the runs that
 reached the budget (cut at its last epoch) or stopped early (test success >= 0.99 over 4 epochs:
 converged), and gives per configuration: the seeds, training episodes and env steps per run
-(means), core-hours (the runs' wall time added up, one core each), and the
+(means), core-hours (each run's wall time times the cores it ran on, added up), and the
 final test success (the budget's last epoch) as interquartile mean with its 95% bootstrap CI
 (``chac report``'s numbers), beside the paper's figure. Runs short of the budget are listed
 apart, with how far they got. With ``--check`` it exits 1 unless DOC holds exactly this table
@@ -28,6 +28,16 @@ from chac.stats import summarise
 from chac.sweep import load_sweep_file
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cores(run: Run) -> int:
+    """The cores a run kept busy: its torch threads, or its levels updating side by side on
+    ``update_threads`` threads (0, the timed choice, is counted as one thread per level: the
+    most it can use)."""
+    threads = int(run.config.get("threads", 1))
+    levels = int(run.config.get("levels", 2))
+    update_threads = int(run.config.get("update_threads", 1)) or levels
+    return max(threads, min(update_threads, levels))
 RESULTS = ROOT / "docs/results"
 
 TASKS: list[tuple[str, str, dict[str, str], list[str]]] = [
@@ -99,7 +109,7 @@ def table() -> str:
             seeds = ", ".join(str(int(r.config.get("seed", 0))) for r in sorted(runs, key=_seed))
             episodes = sum(r.rows[-1]["episodes"] for r in runs) / len(runs)
             steps = sum(r.rows[-1]["env_steps"] for r in runs) / len(runs)
-            hours = sum(r.rows[-1]["wall_time"] for r in runs) / 3600
+            hours = sum(r.rows[-1]["wall_time"] * _cores(r) for r in runs) / 3600
             final = [r.rows[-1]["test/success"] for r in runs]
             lines.append(
                 f"| {task} | {label} | {seeds} | {episodes:,.0f} "

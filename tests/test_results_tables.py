@@ -114,6 +114,18 @@ def _results_module():
     return module
 
 
+@pytest.mark.parametrize(
+    ("settings", "cores"),
+    [({"threads": 1, "update_threads": 1}, 1), ({"threads": 1, "update_threads": 2}, 2),
+     ({"threads": 2, "update_threads": 1}, 2), ({"threads": 1, "update_threads": 4, "levels": 3}, 3),
+     ({"threads": 1, "update_threads": 0, "levels": 2}, 2)],
+)
+def test_core_hours_count_every_core_a_run_kept_busy(settings, cores):
+    from chac.results import Run
+
+    assert _results_module()._cores(Run(Path("run"), {"levels": 2, **settings}, [])) == cores
+
+
 def test_the_results_table_matches_the_committed_runs():
     """docs/results/README.md's table of the paper's tasks, recomputed from the committed CSVs."""
     module = _results_module()
