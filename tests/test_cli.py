@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import pytest
 from conftest import tiny_args
@@ -108,6 +109,8 @@ BAD_TRAIN_INPUTS = [
     (["--hidden", "64,x"], "comma-separated list of integers"),
     (["--hidden", ""], "--hidden must be positive"),
     (["--time-scales", "1,10"], "at least 2"),
+    (["--time-scales", "99999999999999999999,4"], "at most 10,000,000 env steps per episode"),
+    (["--levels", "4", "--time-scales", "100,100,100,11"], "at most 10,000,000 env steps per episode"),
     (["--levels", "5", "--time-scales", "2,2,2,2,2"], "--levels must be 1 to 4"),
     (["--levels", "0"], "--levels must be 1 to 4"),
     (["--seed", "1.5"], "--seed must be an integer"),
@@ -143,6 +146,11 @@ BAD_OTHER_INPUTS = [
     (["frobnicate"], "invalid choice"),
     ([], "required"),
 ]
+
+
+def test_reliability_md_counts_the_malformed_inputs_tested():
+    text = (Path(__file__).resolve().parents[1] / "docs/reliability.md").read_text(encoding="utf-8")
+    assert f"a table of {len(BAD_TRAIN_INPUTS) + len(BAD_OTHER_INPUTS)} malformed inputs is tested" in text
 
 
 @pytest.mark.parametrize(("args", "message"), BAD_TRAIN_INPUTS)

@@ -184,6 +184,11 @@ class TrainConfig:
                 raise ConfigError(f"--{_flag(name)} must be positive integers, got {values}")
         if any(h < 2 for h in self.time_scales):
             raise ConfigError(f"--time-scales must each be at least 2, got {self.time_scales}")
+        if math.prod(self.time_scales) > MAX_EPISODE_STEPS:
+            raise ConfigError(
+                f"--time-scales allow at most {MAX_EPISODE_STEPS:,} env steps per episode (their product), "
+                f"got {','.join(map(str, self.time_scales))}"
+            )
         from chac.curiosity import NORMALISERS  # late import: torch is slow to import
 
         if self.curiosity_norm not in NORMALISERS:
@@ -233,6 +238,10 @@ class TrainConfig:
 MAX_BOUND = 1e30
 """The largest magnitude of a subgoal bound or threshold: the networks compute in float32 (largest
 3.4e38), and a subgoal range must stay finite there and in numpy's sampling."""
+
+MAX_EPISODE_STEPS = 10_000_000
+"""The most env steps one episode may take (the product of the time scales; the paper's largest
+is 1,000). A run stops only between episodes, so an episode must end in hours, not years."""
 
 MAX_THREADS = 1024
 """The most torch or update threads a run may ask for."""
