@@ -207,6 +207,29 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert "with scaled inputs at 0.88, 0.68 and 1.00" in readme
 
 
+def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, the arm twin: CHAC eta 0.25 with raw inputs, seed by seed."""
+    from chac.results import load_run
+
+    results = ROOT / "docs/results"
+    doc = " ".join((results / "README.md").read_text().split())
+    chac0 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__0")
+    assert chac0.stopped_early and round(chac0.rows[-1]["wall_time"] / 3600, 2) == 0.66
+    assert _success_by_episode(chac0) == {
+        100: 0.16, 200: 1.0, 300: 1.0, 400: 1.0, 500: 0.24, 600: 0.56, 700: 1.0, 800: 0.12,
+        900: 1.0, 1000: 1.0, 1100: 1.0, 1200: 1.0,
+    }
+    level0 = [round(v, 2) for v in chac0.column("level0/subgoal_success")]
+    assert [level0[i] for i in (4, 5, 7)] == [0.03, 0.14, 0.0]
+    assert min(level0[i] for i in (1, 2, 3, 6, 8, 9, 10, 11)) == 0.64
+    assert max(level0[i] for i in (1, 2, 3, 6, 8, 9, 10, 11)) == 0.92
+    p90 = [max(chac0.column(f"level{i}/curiosity_p90")) for i in (0, 1)]
+    assert p90[0] <= -0.9999 and p90[1] <= -0.998
+    assert "CHAC eta 0.25 with raw inputs has one seed of three so far: seed 0 (0.66 core-hours)" in doc
+    assert "fell to 0.12 at 800 and then held 1.00 for four epochs, so it stopped early at 1,200" in doc
+    assert "reached 0.03, 0.14 and 0.00 of its test subgoals in the three epochs it fell (0.64 to 0.92" in doc
+
+
 def test_the_fetch_collapse_paragraph_holds_in_the_committed_runs():
     """docs/results/README.md, Fetch reacher with raw inputs: how each seed's level 0 collapsed."""
     from chac.results import load_run
@@ -683,5 +706,15 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         assert verdict in bullets, verdict
     # What is still to run: the table's CHAC rows with the paper's inputs that have no seeds yet.
     missing = re.findall(r"^\| ([^|]+) \| CHAC eta [\d.]+ \| none yet \|", results, flags=re.M)
-    assert sorted(m.strip() for m in missing) == sorted(["Fetch reacher", "Causal dependency", twin])
-    assert "CHAC with the paper's inputs on the last three is still to run" in readme
+    assert sorted(m.strip() for m in missing) == sorted(["Fetch reacher", "Causal dependency"])
+    assert "CHAC with the paper's inputs on Fetch reacher and Causal dependency is still to run" in readme
+    twin_chac = next(
+        line for line in results.splitlines() if line.startswith(f"| {twin} | CHAC eta 0.25 |")
+    ).split("|")
+    assert twin_chac[3].strip() == "0", "the README says one seed of three"
+    rows = [line.split("|") for line in results.splitlines()]
+    seeds = [len(cells[3].split(",")) for cells in rows
+             if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip())]
+    assert min(s for s in seeds if s > 1) == 3 and max(seeds) == 5
+    assert "reproduced at 3 to 5 seeds per configuration (one, so far, for the arm twin's CHAC)" in readme
+    assert f"CHAC eta 0.25 {twin_chac[7].split()[0]} at one seed of three" in readme
