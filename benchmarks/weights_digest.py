@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import platform
 import tempfile
 
 import torch
@@ -24,6 +25,18 @@ from floors import updating_trainer
 import chac
 
 ENV_ID = "chac/AntFourRooms-v0"
+
+
+def cpu_model() -> str:
+    """The CPU's name: the same code gives other low bits on another CPU, so a digest names its CPU."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            for line in info:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def main() -> None:
@@ -55,6 +68,7 @@ def main() -> None:
                 "env_steps": trainer.env_steps,
                 "sha256": digest.hexdigest(),
                 "torch": torch.__version__,
+                "cpu": cpu_model(),
             }
         )
     )

@@ -62,6 +62,20 @@ def test_weights_digest_is_reproducible():
     assert first["sha256"] == second["sha256"]
 
 
+def test_the_digests_performance_md_cites_are_the_recorded_ones():
+    """docs/performance.md, round 3: the same code's digest on two CPUs, as weights_digest.jsonl has them."""
+    import json
+
+    root = BENCHMARKS.parent
+    recorded = (root / "docs/results/weights_digest.jsonl").read_text().splitlines()
+    lines = [json.loads(line) for line in recorded]
+    text = (root / "docs/performance.md").read_text(encoding="utf-8")
+    by_cpu = {(d.get("cpu"), d["eta"]): d["sha256"] for d in lines}
+    assert by_cpu[None, 0.5].startswith("e2a75fe6") and f"`{by_cpu[None, 0.5]}` (eta 0.5)" in text
+    assert by_cpu["AMD EPYC", 0.5] != by_cpu[None, 0.5] and f"`{by_cpu['AMD EPYC', 0.5]}` (eta 0.5" in text
+    assert f"`{by_cpu['AMD EPYC', 1.0]}` for eta 1" in text
+
+
 def peer_worker(kind: str) -> dict:
     """One measurement of benchmarks/peer_sb3.py's worker (H = 20, one timed episode)."""
     command = [sys.executable, str(BENCHMARKS / "peer_sb3.py"), "--worker", kind, "--horizons", "20"]
