@@ -212,7 +212,8 @@ def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     from chac.results import load_run
 
     results = ROOT / "docs/results"
-    doc = " ".join((results / "README.md").read_text().split())
+    doc_lines = (results / "README.md").read_text().splitlines()
+    doc = " ".join(" ".join(doc_lines).split())
     chac0 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__0")
     assert chac0.stopped_early and round(chac0.rows[-1]["wall_time"] / 3600, 2) == 0.66
     assert _success_by_episode(chac0) == {
@@ -225,7 +226,19 @@ def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     assert max(level0[i] for i in (1, 2, 3, 6, 8, 9, 10, 11)) == 0.92
     p90 = [max(chac0.column(f"level{i}/curiosity_p90")) for i in (0, 1)]
     assert p90[0] <= -0.9999 and p90[1] <= -0.998
-    assert "CHAC eta 0.25 with raw inputs has one seed of three so far: seed 0 (0.66 core-hours)" in doc
+    assert "CHAC eta 0.25 with raw inputs has two seeds of three so far, ending at 1.00 and 0.16" in doc
+    cells = {line.split("|")[2].strip(): line.split("|")[7].strip() for line in doc_lines
+             if line.startswith("| CoppeliaSim reacher (MuJoCo twin) |")}
+    assert f"({cells['CHAC eta 0.25']}, HAC {cells['HAC (eta 1)']}: no verdict at two seeds). Seed 0" in doc
+    chac1 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__1")
+    assert len(chac1.rows) == 20 and round(chac1.rows[-1]["wall_time"] / 3600, 2) == 0.95
+    curve = chac1.column("test/success")
+    assert (min(curve), max(curve), curve[-1]) == (0.0, 0.2, 0.16)
+    assert round(min(chac1.column("level0/subgoal_success")[7:]), 3) == 0.997  # from 800 episodes on
+    assert max(chac1.column("level0/curiosity_p90")) <= -0.9998
+    assert max(chac1.column("level1/curiosity_p90")) <= -0.998
+    assert "Seed 1 (0.95 core-hours) was at 0.00 to 0.20 in all 20 epochs and ended at 0.16" in doc
+    assert "0.997 to 1.00 of its test subgoals in every epoch from 800 episodes on" in doc
     assert "fell to 0.12 at 800 and then held 1.00 for four epochs, so it stopped early at 1,200" in doc
     assert "reached 0.03, 0.14 and 0.00 of its test subgoals in the three epochs it fell (0.64 to 0.92" in doc
 
@@ -711,10 +724,10 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
     twin_chac = next(
         line for line in results.splitlines() if line.startswith(f"| {twin} | CHAC eta 0.25 |")
     ).split("|")
-    assert twin_chac[3].strip() == "0", "the README says one seed of three"
+    assert twin_chac[3].strip() == "0, 1", "the README says two seeds of three"
     rows = [line.split("|") for line in results.splitlines()]
     seeds = [len(cells[3].split(",")) for cells in rows
              if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip())]
-    assert min(s for s in seeds if s > 1) == 3 and max(seeds) == 5
-    assert "reproduced at 3 to 5 seeds per configuration (one, so far, for the arm twin's CHAC)" in readme
-    assert f"CHAC eta 0.25 {twin_chac[7].split()[0]} at one seed of three" in readme
+    assert min(s for s in seeds if s > 2) == 3 and max(seeds) == 5
+    assert "reproduced at 3 to 5 seeds per configuration (two, so far, for the arm twin's CHAC)" in readme
+    assert f"CHAC eta 0.25 {twin_chac[7].split()[0]} at two seeds of three" in readme
