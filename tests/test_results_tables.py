@@ -281,10 +281,14 @@ def test_the_ant_four_rooms_statement_holds_in_the_committed_runs():
         for r in find_runs([results / "curiosity/ant", results / "reproduction/ant_four_rooms"])
         if r.config.get("curiosity_norm", "history") == "history"
     }
-    assert sorted(runs) == [("chac", s) for s in range(4)] + [("hac", s) for s in range(5)]
+    assert sorted(runs) == [("chac", s) for s in range(5)] + [("hac", s) for s in range(5)]
     final = {key: r.rows[-1]["test/success"] for key, r in runs.items()}
     assert [final["hac", s] for s in range(5)] == [0.68, 0.0, 0.24, 0.24, 0.56]
-    assert [final["chac", s] for s in range(4)] == [0.0, 0.6, 0.52, 0.8]
+    assert [final["chac", s] for s in range(5)] == [0.0, 0.6, 0.52, 0.8, 0.72]
+    from chac.stats import difference_ci
+
+    chac_minus_hac = difference_ci([final["chac", s] for s in range(5)], [final["hac", s] for s in range(5)])
+    assert [round(v, 2) for v in chac_minus_hac] == [-0.23, 0.57]
     success = {key: _success_by_episode(r) for key, r in runs.items()}
     assert set(success["hac", 1].values()) == set(success["chac", 0].values()) == {0.0}
     assert all(len(r.rows) == 20 for r in runs.values())
@@ -292,25 +296,31 @@ def test_the_ant_four_rooms_statement_holds_in_the_committed_runs():
     def first_at_half(key):
         return min(ep for ep, v in success[key].items() if v >= 0.5)
 
-    learned = (("hac", 0), ("hac", 2), ("hac", 3), ("hac", 4), ("chac", 1), ("chac", 2), ("chac", 3))
-    assert [first_at_half(key) for key in learned] == [1800, 900, 1900, 1200, 900, 1500, 1800]
-    p90 = [max(runs["chac", s].column(f"level{level}/curiosity_p90")) for s in range(4) for level in (0, 1)]
+    learned = [("hac", s) for s in (0, 2, 3, 4)] + [("chac", s) for s in (1, 2, 3, 4)]
+    assert [first_at_half(key) for key in learned] == [1800, 900, 1900, 1200, 900, 1500, 1800, 1800]
+    late = success["chac", 4]
+    assert max(v for ep, v in late.items() if ep <= 1200) == 0.0 and late[1800] == 0.76
+    assert max(late.values()) == 0.76
+    p90 = [max(runs["chac", s].column(f"level{level}/curiosity_p90")) for s in range(5) for level in (0, 1)]
     assert max(p90[0::2]) < -0.955 and max(p90[1::2]) < -0.925 and round(max(p90[1::2]), 2) == -0.93
     hours = {key: round(r.rows[-1]["wall_time"] / 3600, 1) for key, r in runs.items()}
     assert [hours["hac", s] for s in (2, 3, 4)] == [1.1, 1.0, 0.7]
-    assert [hours["chac", s] for s in (2, 3)] == [1.7, 1.3]
+    assert [hours["chac", s] for s in (2, 3, 4)] == [1.7, 1.3, 1.8]
     assert (min(hours["hac", 0], hours["hac", 1]), max(hours["hac", 0], hours["hac", 1])) == (1.4, 1.6)
     assert (min(hours["chac", 0], hours["chac", 1]), max(hours["chac", 0], hours["chac", 1])) == (2.2, 2.7)
     doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
     for claim in (
         "HAC's seeds ended at 0.68, 0.00, 0.24, 0.24 and 0.56: 0.35 [0.08, 0.64],",
-        "CHAC eta 0.5's ended at 0.00, 0.60, 0.52 and 0.80: 0.56 [0.00, 0.80],",
-        "(HAC seed 1, CHAC seed 0)",
-        "CHAC seed 4 is the run still missing",
-        "at 1,800, 900, 1,900 and 1,200 episodes with HAC (seeds 0, 2, 3 and 4) and at 900, 1,500 and "
-        "1,800 with CHAC (seeds 1, 2 and 3)",
+        "CHAC eta 0.5's ended at 0.00, 0.60, 0.52, 0.80 and 0.72: 0.61 [0.20, 0.77],",
+        "(CHAC minus HAC, each configuration's seeds resampled on their own, `chac.stats.difference_ci`) "
+        "is [-0.23, 0.57]: it holds 0",
+        "(HAC seed 1, CHAC seed 0); CHAC seed 4 reached none until 1,200 episodes, then rose to 0.76 at "
+        "1,800",
+        "at 1,800, 900, 1,900 and 1,200 episodes with HAC (seeds 0, 2, 3 and 4) and at 900, 1,500, "
+        "1,800 and 1,800 with CHAC (seeds 1 to 4)",
         "at most -0.96 at level 0 and -0.93 at level 1",
-        "HAC seeds 2, 3 and 4 took 1.1, 1.0 and 0.7 hours, CHAC seeds 2 and 3 1.7 and 1.3",
+        "HAC seeds 2, 3 and 4 took 1.1, 1.0 and 0.7 hours, CHAC seeds 2, 3 and 4 1.7, 1.3 and 1.8",
+        "ends ahead of HAC (0.61 against 0.35)",
         "1.4 to 1.6 (HAC) and 2.2 to 2.7 (CHAC)",
     ):
         assert claim in doc, claim
@@ -704,13 +714,14 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable)",
         "(the paper: about 0.9 both; reproduced)",
-        "(the paper: 0.4-0.5 and 0.65-0.8; HAC's reproduced at five seeds, CHAC not decidable at four)",
+        "(the paper: 0.4-0.5 and 0.65-0.8; HAC's reproduced at five seeds, CHAC ahead but the difference not "
+        "decided by them)",
     ):
         assert claim in readme, claim
     bullets = " ".join(results.split())
     for verdict in (
         "**Ant reacher: reproduced",
-        "**Ant four rooms: HAC's number is reproduced at five seeds; CHAC is not decidable at four",
+        "**Ant four rooms: HAC's number is reproduced at five seeds; CHAC eta 0.5 ends ahead of HAC",
         "**UR5 reacher: not decidable",
         "**Fetch reacher: HAC's number is reproduced",
         "**Causal dependency: HAC with raw inputs is not decidable",

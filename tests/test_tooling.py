@@ -23,7 +23,7 @@ from chac.evaluate import evaluate
 from chac.plotting import plot_curves
 from chac.progress import progress_bar
 from chac.results import find_runs, group_runs
-from chac.stats import bootstrap_ci, iqm, summarise
+from chac.stats import bootstrap_ci, difference_ci, iqm, summarise
 from chac.trainer import Trainer
 
 TINY = TrainConfig(
@@ -261,6 +261,16 @@ def test_iqm_and_bootstrap_by_hand():
     assert summarise([0.64, 0.84]).std == pytest.approx(0.1414, abs=1e-4)
     assert math.isnan(summarise([0.5]).std)
     assert s.ci_low <= s.iqm <= s.ci_high
+
+
+def test_the_difference_interval_by_hand():
+    assert difference_ci([0.9] * 5, [0.1] * 5) == pytest.approx((0.8, 0.8))
+    # One run each: every resample is the same pair; two baseline runs give the IQMs a, mean, b.
+    assert difference_ci([1.0], [0.0, 1.0], resamples=4000) == (0.0, 1.0)
+    low, high = difference_ci([0.0, 0.6, 0.52, 0.8, 0.72], [0.68, 0.0, 0.24, 0.24, 0.56])
+    assert low < 0 < high  # the sign undecided, though the IQMs differ by 0.27
+    with pytest.raises(ValueError):
+        difference_ci([], [0.5])
 
 
 def test_report_prints_final_success_per_configuration(tmp_path, capsys):

@@ -35,10 +35,35 @@ def bootstrap_ci(
         raise ValueError("bootstrap of no values")
     rng = np.random.default_rng(seed)
     samples = x[rng.integers(0, x.size, size=(resamples, x.size))]
-    estimates = np.array([statistic(s) for s in samples])
+    return _percentile_interval(np.array([statistic(s) for s in samples]), confidence)
+
+
+def _percentile_interval(estimates: np.ndarray, confidence: float) -> tuple[float, float]:
     alpha = (1.0 - confidence) / 2.0
     low, high = np.quantile(estimates, [alpha, 1.0 - alpha])
     return float(low), float(high)
+
+
+def difference_ci(
+    treatment: Sequence[float] | np.ndarray,
+    baseline: Sequence[float] | np.ndarray,
+    statistic: Callable[[np.ndarray], float] = iqm,
+    confidence: float = 0.95,
+    resamples: int = 2000,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of ``statistic(treatment) - statistic(baseline)``, the runs of
+    each resampled with replacement on their own (independent seeds, as two configurations' runs
+    are). An interval that holds 0 leaves the sign of the difference undecided."""
+    a = np.asarray(treatment, dtype=np.float64).ravel()
+    b = np.asarray(baseline, dtype=np.float64).ravel()
+    if a.size == 0 or b.size == 0:
+        raise ValueError("bootstrap of no values")
+    rng = np.random.default_rng(seed)
+    samples_a = a[rng.integers(0, a.size, size=(resamples, a.size))]
+    samples_b = b[rng.integers(0, b.size, size=(resamples, b.size))]
+    estimates = np.array([statistic(x) - statistic(y) for x, y in zip(samples_a, samples_b, strict=True)])
+    return _percentile_interval(estimates, confidence)
 
 
 @dataclass
