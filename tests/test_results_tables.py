@@ -209,7 +209,7 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
 
 def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     """docs/results/README.md, the arm twin: CHAC eta 0.25 with raw inputs, seed by seed."""
-    from chac.results import load_run
+    from chac.results import find_runs, load_run
 
     results = ROOT / "docs/results"
     doc_lines = (results / "README.md").read_text().splitlines()
@@ -226,10 +226,25 @@ def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     assert max(level0[i] for i in (1, 2, 3, 6, 8, 9, 10, 11)) == 0.92
     p90 = [max(chac0.column(f"level{i}/curiosity_p90")) for i in (0, 1)]
     assert p90[0] <= -0.9999 and p90[1] <= -0.998
-    assert "CHAC eta 0.25 with raw inputs has two seeds of three so far, ending at 1.00 and 0.16" in doc
+    assert "CHAC eta 0.25 with raw inputs ended at 1.00, 0.16 and 1.00 (seeds 0 to 2):" in doc
     cells = {line.split("|")[2].strip(): line.split("|")[7].strip() for line in doc_lines
              if line.startswith("| CoppeliaSim reacher (MuJoCo twin) |")}
-    assert f"({cells['CHAC eta 0.25']}, HAC {cells['HAC (eta 1)']}: no verdict at two seeds). Seed 0" in doc
+    assert f"{cells['CHAC eta 0.25']}, against HAC's {cells['HAC (eta 1)']};" in doc
+    from chac.stats import difference_ci, iqm
+
+    by_seed = sorted(find_runs([results / "reproduction/arm_reacher"]), key=lambda r: int(r.config["seed"]))
+    finals = {eta: [r.rows[-1]["test/success"] for r in by_seed if float(r.config["eta"]) == eta]
+              for eta in (1.0, 0.25)}
+    assert finals == {1.0: [0.0, 1.0, 1.0], 0.25: [1.0, 0.16, 1.0]}
+    assert [round(v, 2) for v in difference_ci(finals[0.25], finals[1.0])] == [-0.56, 0.72]
+    assert round(iqm(finals[0.25]) / iqm(finals[1.0]), 2) == 1.08
+    assert "interval of the difference of the IQMs is [-0.56, 0.72], and the ratio of the IQMs, 1.08" in doc
+    chac2 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__2")
+    assert chac2.stopped_early and round(chac2.rows[-1]["wall_time"] / 3600, 2) == 0.43
+    assert [s for _, s in sorted(_success_by_episode(chac2).items())] == [0.52, 0.44, 1, 1, 0.76, 1, 1, 1, 1]
+    assert max(chac2.column("level0/curiosity_p90")) <= -0.9999
+    assert max(chac2.column("level1/curiosity_p90")) <= -0.997
+    assert "Seed 2 (0.43 core-hours) was at 0.52 and 0.44 at 100 and 200 episodes, 1.00 at 300 and 400" in doc
     chac1 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__1")
     assert len(chac1.rows) == 20 and round(chac1.rows[-1]["wall_time"] / 3600, 2) == 0.95
     curve = chac1.column("test/success")
@@ -712,7 +727,8 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"UR5 reacher HAC {iqm['UR5 reacher', hac]} and CHAC eta 0.5 {iqm['UR5 reacher', chac]}",
         f"Fetch reacher HAC {iqm['Fetch reacher', hac]} (the paper: at most 0.12; reproduced)",
         f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable)",
-        f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable)",
+        f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable) and CHAC eta 0.25 {iqm[twin, 'CHAC eta 0.25']} "
+        "(not decidable)",
         "(the paper: about 0.9 both; reproduced)",
         "(the paper: 0.4-0.5 and 0.65-0.8; HAC's reproduced at five seeds, CHAC ahead but the difference not "
         "decided by them)",
@@ -725,20 +741,16 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         "**UR5 reacher: not decidable",
         "**Fetch reacher: HAC's number is reproduced",
         "**Causal dependency: HAC with raw inputs is not decidable",
-        "**CoppeliaSim reacher's MuJoCo twin: HAC with raw inputs is unstable",
+        "**CoppeliaSim reacher's MuJoCo twin: HAC with raw inputs is unstable, with scaled inputs not; "
+        "CHAC eta 0.25 with raw inputs is not decidable at three seeds",
     ):
         assert verdict in bullets, verdict
     # What is still to run: the table's CHAC rows with the paper's inputs that have no seeds yet.
     missing = re.findall(r"^\| ([^|]+) \| CHAC eta [\d.]+ \| none yet \|", results, flags=re.M)
     assert sorted(m.strip() for m in missing) == sorted(["Fetch reacher", "Causal dependency"])
     assert "CHAC with the paper's inputs on Fetch reacher and Causal dependency is still to run" in readme
-    twin_chac = next(
-        line for line in results.splitlines() if line.startswith(f"| {twin} | CHAC eta 0.25 |")
-    ).split("|")
-    assert twin_chac[3].strip() == "0, 1", "the README says two seeds of three"
     rows = [line.split("|") for line in results.splitlines()]
     seeds = [len(cells[3].split(",")) for cells in rows
              if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip())]
-    assert min(s for s in seeds if s > 2) == 3 and max(seeds) == 5
-    assert "reproduced at 3 to 5 seeds per configuration (two, so far, for the arm twin's CHAC)" in readme
-    assert f"CHAC eta 0.25 {twin_chac[7].split()[0]} at two seeds of three" in readme
+    assert min(seeds) == 3 and max(seeds) == 5
+    assert "reproduced at 3 to 5 seeds per configuration and up to 2,000 episodes" in readme
