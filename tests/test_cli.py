@@ -123,6 +123,7 @@ BAD_TRAIN_INPUTS = [
     (["--random-action-prob", "2"], "must lie in [0, 1]"),
     (["--subgoal-test-prob", "-0.5"], "must lie in [0, 1]"),
     (["--actor-lr", "0"], "--actor-lr must be positive"),
+    (["--critic-lr", "1e38"], "--critic-lr must be at most 1e+30"),
     (["--action-noise", "-1"], "must not be negative"),
     (["--threads", "0"], "--threads must be positive"),
     (["--env", "FetchReach-v4", "--subgoal-low=-1e308,-1e308,-1e308", "--subgoal-high", "1e308,1e308,1e308"],
@@ -132,6 +133,7 @@ BAD_TRAIN_INPUTS = [
 BAD_OTHER_INPUTS = [
     (["train", "--resume", "/no/such/run"], "no run directory"),
     (["train", "--resume", "/tmp", "--eta", "0.5"], "drop --eta"),
+    (["train", "--resume", "/tmp", "--show-config"], "drop --show-config"),
     (["eval", "/no/such/run"], "no run directory"),
     (["eval"], "required"),
     (["eval", "/tmp", "--checkpoint", "worst"], "invalid choice"),

@@ -442,3 +442,65 @@ def test_a_config_that_leaves_out_the_envs_preset_is_refused():
     check_preset_applied(resolve({}, {"env": "chac/AntFourRooms-v0"})[0])  # as chac train builds it
     check_preset_applied(TrainConfig(env="chac/AntFourRooms-v0", levels=2, time_scales=(5, 5)))  # chosen
     check_preset_applied(TrainConfig(env="Pendulum-v1"))  # no preset: nothing to leave out
+
+
+def _damage(run: Path, how: str) -> None:
+    if how == "progress.csv deleted":
+        (run / "progress.csv").unlink()
+    elif how == "progress.csv not text":
+        (run / "checkpoints" / "latest.pt").unlink()
+        (run / "checkpoints" / "best.pt").unlink()
+        (run / "progress.csv").write_bytes(bytes(range(128, 256)) * 3)
+    else:  # latest.pt deleted to save disk
+        (run / "checkpoints" / "latest.pt").unlink()
+
+
+@pytest.mark.parametrize("how", ["progress.csv deleted", "progress.csv not text", "latest.pt deleted"])
+def test_a_new_run_refuses_a_directory_that_holds_part_of_a_run(tmp_path, capsys, how):
+    """Whatever is left of a run that finished an epoch (rows, or a checkpoint) is not overwritten."""
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 0
+    _damage(run, how)
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file() and not p.name.startswith(".")}
+    capsys.readouterr()
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "already holds a run" in err and "--resume" in err, err
+    assert {p: p.read_bytes() for p in before} == before
+
+
+def _nan_floats(obj):
+    """The same structure with every float tensor filled with NaN."""
+    if isinstance(obj, torch.Tensor):
+        return torch.full_like(obj, float("nan")) if obj.is_floating_point() else obj
+    if isinstance(obj, dict):
+        return {k: _nan_floats(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(_nan_floats(v) for v in obj)
+    return obj
+
+
+LOADED_DAMAGE = {
+    "levels of numbers": ("best", lambda s: {**s, "levels": [1, 2]}),
+    "levels of lists": ("best", lambda s: {**s, "levels": [[1], [2]]}),
+    "a negative epoch": ("best", lambda s: {**s, "epoch": -5}),
+    "NaN weights (eval)": ("best", lambda s: {**s, "levels": _nan_floats(s["levels"])}),
+    "NaN weights (resume)": ("latest", lambda s: {**s, "levels": _nan_floats(s["levels"])}),
+    "a malformed partial epoch": ("latest", lambda s: {**s, "partial_epoch": {"epoch": 3, "bogus": 1}}),
+}
+
+
+@pytest.mark.parametrize("damage", list(LOADED_DAMAGE))
+def test_a_checkpoint_that_loads_but_is_wrong_inside_gets_one_line(tmp_path, capsys, damage):
+    """eval and --resume of a checkpoint whose fields or weights chac never writes: one line, exit 2."""
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "2", "--quiet", *TINY]) == 0
+    which, edit = LOADED_DAMAGE[damage]
+    path = run / "checkpoints" / f"{which}.pt"
+    torch.save(edit(checkpoint.load(path)), path)
+    capsys.readouterr()
+    command = ["eval", str(run), "--episodes", "1"] if which == "best" else ["train", "--resume", str(run),
+                                                                             "--epochs", "3", "--quiet"]
+    assert main(command) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "checkpoint" in err and "Traceback" not in err, err

@@ -45,6 +45,19 @@ def epochs_of(run: Path) -> list[str]:
         return [row["epoch"] for row in csv.DictReader(f)]
 
 
+def test_a_sweep_does_not_wipe_a_run_whose_latest_checkpoint_was_deleted(tmp_path):
+    """Finished epochs without latest.pt (deleted to save disk): one line, and the run stays."""
+    assert sweep(tmp_path, "--eta", "1", "--seeds", "0", "--epochs", "1").returncode == 0
+    (run,) = [d for d in tmp_path.iterdir() if d.is_dir()]
+    (run / "checkpoints" / "latest.pt").unlink()
+    (run / "NOTES.txt").write_text("my notes")
+    again = sweep(tmp_path, "--eta", "1", "--seeds", "0", "--epochs", "2")
+    assert again.returncode == 2 and len(again.stderr.strip().splitlines()) == 1, again.stderr
+    assert "holds finished epochs but no checkpoints/latest.pt" in again.stderr
+    assert (run / "NOTES.txt").read_text() == "my notes" and epochs_of(run) == ["1"]
+    assert (run / "checkpoints" / "best.pt").is_file()
+
+
 def test_parse_grid():
     assert parse_seeds("0-3") == [0, 1, 2, 3]
     assert parse_seeds("5,1,1") == [1, 5]

@@ -217,10 +217,9 @@ def _train(args: argparse.Namespace) -> int:
     given = vars(args)
     if "resume" in given:
         extra = sorted(n for n in given if n in FIELD_TYPES and n not in ("epochs", "quiet"))
-        if extra or "config" in given:
-            names = ", ".join(
-                "--" + n.replace("_", "-") for n in extra + (["config"] if "config" in given else [])
-            )
+        extra += [n for n in ("config", "show_config") if n in given]  # the run's config.toml shows it
+        if extra:
+            names = ", ".join("--" + n.replace("_", "-") for n in extra)
             raise ConfigError(f"--resume continues a run with its own config; drop {names}")
         epochs = coerce("epochs", given["epochs"], "command line") if "epochs" in given else None
         trainer = Trainer.resume(given["resume"], epochs=epochs)
@@ -373,6 +372,7 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep_dir = Path(args.sweep_dir or grid.get("sweep_dir") or stamped)
     configs = sweep.plan(sweep_dir, etas, seeds, file_values, cli_values)
     sweep.check_unchanged(configs)  # before any work: a changed option would extend runs silently
+    sweep.check_restartable(configs)  # a run without latest.pt but with finished epochs is not wiped
     try:
         sweep_dir.mkdir(parents=True, exist_ok=True)
         # A probe of its own: two sweeps started at once in one folder must not unlink each other's.

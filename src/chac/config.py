@@ -206,6 +206,9 @@ class TrainConfig:
         for name in ("actor_lr", "critic_lr", "forward_model_lr"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{_flag(name)} must be positive, got {getattr(self, name)}")
+            lr = getattr(self, name)
+            if lr > MAX_BOUND:  # Adam's step (lr / (1 - beta1)) must stay a float32
+                raise ConfigError(f"--{_flag(name)} must be at most {MAX_BOUND:g}, got {lr:g}")
         for name in ("action_noise", "subgoal_noise", "action_l2"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"--{_flag(name)} must not be negative, got {getattr(self, name)}")

@@ -15,7 +15,7 @@ from chac.config import ConfigError, check_seed
 from chac.devices import resolve_device
 from chac.envs import make_hac_env
 from chac.hierarchy import Hierarchy
-from chac.run_dir import load_run_config
+from chac.run_dir import check_finite_weights, load_run_config
 from chac.seeding import test_seed
 
 
@@ -69,10 +69,12 @@ def evaluate(
     try:
         for level, level_state in zip(hierarchy.levels, state["levels"], strict=True):
             level.load_state_dict(level_state, policy_only=True)
-    except (KeyError, ValueError, RuntimeError) as e:
+    except (KeyError, ValueError, RuntimeError, TypeError, AttributeError, IndexError) as e:
+        reason = str(e).splitlines()[0][:160] if str(e) else type(e).__name__
         raise checkpoint.CheckpointError(
-            f"checkpoint {which}.pt in {run_dir} does not fit its config ({str(e).splitlines()[0][:160]})"
+            f"checkpoint {which}.pt in {run_dir} does not fit its config ({reason})"
         ) from None
+    check_finite_weights(hierarchy, run_dir, f"{which}.pt")
 
     frames: list[np.ndarray] = []
     base = env.unwrapped
@@ -110,7 +112,8 @@ def _policy_fields(state: dict, which: str, run_dir: Path) -> tuple[int, float]:
     line for a checkpoint that loads but whose fields are not what chac writes."""
     try:
         epoch = state["epoch"]
-        if not isinstance(epoch, int) or isinstance(epoch, bool) or not isinstance(state["levels"], list):
+        epoch_ok = isinstance(epoch, int) and not isinstance(epoch, bool) and epoch >= 0
+        if not epoch_ok or not isinstance(state["levels"], list):
             raise TypeError("its epoch or levels are malformed")
         recorded = float("nan")
         if "test_success" in state:

@@ -24,7 +24,7 @@ import tomli_w
 
 from chac import __version__, checkpoint
 from chac.config import TrainConfig, differences, load_config_file
-from chac.errors import ConfigError
+from chac.errors import ConfigError, NonFiniteError
 from chac.results import FINISHED
 from chac.run_lock import RunLock
 
@@ -95,12 +95,26 @@ def has_checkpoint(run_dir: str | Path) -> bool:
 
 
 def has_rows(progress: Path) -> bool:
-    """Whether a progress.csv holds any epoch row (beyond its header)."""
+    """Whether a progress.csv holds any epoch row (beyond its header). One that is not text
+    counts as holding rows: what cannot be read must not be overwritten."""
     try:
         with open(progress, encoding="utf-8") as f:
             return sum(1 for line in f if line.strip()) > 1
+    except UnicodeDecodeError:
+        return True
     except OSError:
         return False
+
+
+def holds_finished_epochs(run_dir: str | Path) -> bool:
+    """Whether a run directory holds something of a run that finished an epoch: progress rows or
+    a checkpoint (either of them alone is enough, e.g. after latest.pt was deleted to save disk)."""
+    ckpt = checkpoint.checkpoint_dir(run_dir)
+    return (
+        (ckpt / checkpoint.LATEST).is_file()
+        or (ckpt / checkpoint.BEST).is_file()
+        or has_rows(Path(run_dir) / "progress.csv")
+    )
 
 
 def make_run_dir(config: TrainConfig) -> Path:
@@ -120,22 +134,21 @@ def claim_run_dir(path: Path, config: TrainConfig, lock: RunLock, restarted: boo
     ``restarted``: ``--resume`` found the run stopped before its first checkpoint and said so.
     """
     try:
-        if (path / "progress.csv").exists():
-            if has_checkpoint(path) or has_rows(path / "progress.csv"):
-                lock.release()
-                raise ConfigError(
-                    f"run directory {path} already holds a run (progress.csv); "
-                    f"continue it with --resume {path}"
-                )
-            # Killed before its first checkpoint: nothing of it can be continued, so the
-            # same command starts it again rather than sending the user round in a circle.
-            if not restarted:  # --resume has said so already
-                print(
-                    f"chac train: {path} holds a run stopped before its first checkpoint; "
-                    "starting it again from scratch",
-                    file=sys.stderr,
-                    flush=True,
-                )
+        if holds_finished_epochs(path):
+            lock.release()
+            what = "progress.csv" if has_rows(path / "progress.csv") else "checkpoints"
+            raise ConfigError(
+                f"run directory {path} already holds a run ({what}); continue it with --resume {path}"
+            )
+        # Killed before its first checkpoint: nothing of it can be continued, so the same
+        # command starts it again rather than sending the user round in a circle.
+        if (path / "progress.csv").exists() and not restarted:  # --resume has said so already
+            print(
+                f"chac train: {path} holds a run stopped before its first checkpoint; "
+                "starting it again from scratch",
+                file=sys.stderr,
+                flush=True,
+            )
         write_run_config(path, config)
     except OSError as e:
         raise ConfigError(f"cannot write run directory {path}: {e.strerror or e}") from None
@@ -154,8 +167,23 @@ def check_state_types(state: Any, run_dir: Path) -> None:
         problem = "its history rows are malformed"
     elif not isinstance(state.get("levels"), list):
         problem = "its levels are not a list"
+    elif not _partial_epoch_ok(state.get("partial_epoch")):
+        problem = "its partial epoch is malformed"
     if problem:
         raise checkpoint.CheckpointError(f"checkpoint in {run_dir} is not a chac checkpoint ({problem})")
+
+
+def _partial_epoch_ok(partial: Any) -> bool:
+    """None, or the training episodes of an interrupted epoch as ``EpochStats.partial`` writes them."""
+    if partial is None:
+        return True
+    return (
+        isinstance(partial, dict)
+        and isinstance(partial.get("epoch"), int)
+        and isinstance(partial.get("train_success"), list)
+        and isinstance(partial.get("updates"), list)
+        and all(isinstance(u, list) for u in partial["updates"])
+    )
 
 
 def check_compatible(state: dict[str, Any], config: TrainConfig, run_dir: Path) -> None:
@@ -198,6 +226,17 @@ def checkpoint_fits(run_dir: Path) -> Iterator[None]:
         reason = str(e).splitlines()[0][:160]
         raise checkpoint.CheckpointError(
             f"checkpoint in {run_dir} does not fit its config ({reason})"
+        ) from None
+
+
+def check_finite_weights(hierarchy: Any, run_dir: Path, which: str = checkpoint.LATEST) -> None:
+    """One line for a checkpoint whose loaded weights are NaN or inf (chac never saves such weights,
+    so the file was damaged or edited)."""
+    try:
+        hierarchy.check_finite_weights()
+    except NonFiniteError as e:
+        raise checkpoint.CheckpointError(
+            f"checkpoint {which} in {run_dir} holds non-finite weights ({e})"
         ) from None
 
 

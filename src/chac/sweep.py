@@ -38,6 +38,7 @@ from chac.config import (
 )
 from chac.errors import SweepInterrupted, TrainingInterrupted
 from chac.results import read_finished
+from chac.run_dir import holds_finished_epochs
 from chac.run_lock import RunLock
 from chac.stop_signals import (
     STOP_SIGNALS,
@@ -198,6 +199,18 @@ def check_unchanged(configs: list[TrainConfig]) -> None:
             )
 
 
+def check_restartable(configs: list[TrainConfig]) -> None:
+    """Refuse, in one line, a run the sweep would have to start again although it holds finished
+    epochs (progress rows or best.pt, but no latest.pt to continue from): starting it again
+    would delete them."""
+    for config in configs:
+        if status(config) == "new" and holds_finished_epochs(config.run_dir):
+            raise ConfigError(
+                f"{Path(config.run_dir).name} holds finished epochs but no checkpoints/latest.pt to "
+                "continue from; move it out of the sweep directory (or restore latest.pt) and run again"
+            )
+
+
 def status(config: TrainConfig) -> str:
     """'finished', 'interrupted' (resumable) or 'new'."""
     run_dir = Path(config.run_dir)
@@ -233,6 +246,7 @@ def run_one(
         assert done is not None  # status() just read it
         return {"run_dir": str(run_dir), "status": "skipped", "test_success": done["test_success"]}
     if state == "new" and run_dir.exists():
+        check_restartable([config])  # checked before the sweep started; the run may have changed
         probe = RunLock(run_dir)
         probe.acquire()  # another process training in it: refused, nothing is deleted
         probe.release()

@@ -229,6 +229,7 @@ class Trainer:
                 trainer = cls(config)
                 with chac.run_dir.checkpoint_fits(run_dir):
                     trainer.load_state_dict(state, adopt_replays=True)  # the state is dropped after
+                chac.run_dir.check_finite_weights(trainer.hierarchy, run_dir)
                 trainer.run_dir, trainer._resumed = run_dir, True
                 if epochs is not None and epochs < trainer.epoch:
                     # Not a silent "done": config.toml would be rewritten to say fewer epochs
