@@ -58,6 +58,20 @@ def test_a_sweep_does_not_wipe_a_run_whose_latest_checkpoint_was_deleted(tmp_pat
     assert (run / "checkpoints" / "best.pt").is_file()
 
 
+def test_ray_that_cannot_start_is_one_line(monkeypatch):
+    """Ray raises a bare Exception when its local node times out during start-up (seen under load)."""
+    ray = pytest.importorskip("ray")
+    from chac import sweep as sweep_module
+
+    def timed_out(**_):
+        raise Exception("The current node timed out during startup.\nsecond line")  # noqa: TRY002
+
+    monkeypatch.setattr(ray, "init", timed_out)
+    with pytest.raises(ConfigError, match=r"^cannot start or reach Ray at local: The current node") as e:
+        sweep_module.run_ray([], 1, None)
+    assert "second line" not in str(e.value)
+
+
 def test_parse_grid():
     assert parse_seeds("0-3") == [0, 1, 2, 3]
     assert parse_seeds("5,1,1") == [1, 5]

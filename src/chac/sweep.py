@@ -466,8 +466,9 @@ def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> li
         try:
             with signals_blocked(_HANGUP):  # Ray's local processes (raylet, trial workers) inherit it
                 ray.init(**init_args)
-        except (ConnectionError, RuntimeError, ValueError) as e:
-            raise ConfigError(f"cannot start or reach Ray at {address or 'local'}: {e}") from None
+        except Exception as e:  # noqa: BLE001  (Ray raises a bare Exception when its node times out)
+            reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise ConfigError(f"cannot start or reach Ray at {address or 'local'}: {reason}") from None
         results = _fit_on_ray(ray, tune, configs, stopping)
     finally:
         with contextlib.suppress(Exception):
