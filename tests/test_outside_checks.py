@@ -196,6 +196,15 @@ def test_a_title_that_is_not_valid_mathtext_is_one_line(finished_run, tmp_path, 
     one_line(capsys, "not valid mathtext")
 
 
+def test_a_metric_name_that_is_not_valid_mathtext_is_one_line(run_copy, tmp_path, capsys):
+    """The metric names the y-axis: a column named like '$\\frac$' must not end in a traceback."""
+    path = run_copy / "progress.csv"
+    path.write_text(path.read_text().replace("test/success", r"te$\frac$", 1))
+    out = str(tmp_path / "c.png")
+    assert main(["plot", str(run_copy), "--out", out, "--metric", r"te$\frac$"]) == 2
+    one_line(capsys, "not valid mathtext")
+
+
 # --- eval -----------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("state", "message"),

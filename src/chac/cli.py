@@ -302,13 +302,14 @@ def _plot(args: argparse.Namespace) -> int:
         path = plotting.save(plotting.plot_curves(groups, args.metric, args.x, args.title), out)
     except OSError as e:
         raise ConfigError(f"cannot write {out}: {e.strerror or e}") from None
-    except ValueError as e:  # matplotlib's mathtext: a title or label such as '$\frac$'
-        if "$" not in f"{args.title or ''}{''.join(groups)}":
+    except ValueError as e:  # matplotlib's mathtext: a title, label or metric such as '$\frac$'
+        if "$" not in f"{args.title or ''}{''.join(groups)}{args.metric}":
             raise
         lines = [line.strip() for line in str(e).splitlines() if line.strip()]
         reason = lines[-1] if lines else type(e).__name__
         raise ConfigError(
-            f"cannot draw {out}: a '$...$' in --title or a label is not valid mathtext ({reason[:160]}); "
+            f"cannot draw {out}: a '$...$' in --title, a label or --metric is not valid mathtext "
+            f"({reason[:160]}); "
             "write a literal $ as \\$"
         ) from None
     print(f"{path}: {len(groups)} configuration(s), {sum(len(g) for g in groups.values())} run(s)")
