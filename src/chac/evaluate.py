@@ -15,7 +15,7 @@ from chac.config import ConfigError, check_seed
 from chac.devices import resolve_device
 from chac.envs import make_hac_env
 from chac.hierarchy import Hierarchy
-from chac.run_dir import check_finite_weights, load_run_config
+from chac.run_dir import check_finite_weights, checkpoint_fits, load_run_config
 from chac.seeding import test_seed
 
 
@@ -66,14 +66,9 @@ def evaluate(
     env, spec = make_hac_env(config, render_mode="rgb_array" if video else None)
     rng = np.random.default_rng(seed)
     hierarchy = Hierarchy.from_config(config, spec, resolve_device(config.device), rng)
-    try:
+    with checkpoint_fits(run_dir, f"{which}.pt"):
         for level, level_state in zip(hierarchy.levels, state["levels"], strict=True):
             level.load_state_dict(level_state, policy_only=True)
-    except (KeyError, ValueError, RuntimeError, TypeError, AttributeError, IndexError) as e:
-        reason = str(e).splitlines()[0][:160] if str(e) else type(e).__name__
-        raise checkpoint.CheckpointError(
-            f"checkpoint {which}.pt in {run_dir} does not fit its config ({reason})"
-        ) from None
     check_finite_weights(hierarchy, run_dir, f"{which}.pt")
 
     frames: list[np.ndarray] = []

@@ -217,15 +217,15 @@ def load_resume_state(run_dir: Path, config: TrainConfig) -> dict[str, Any] | No
 
 
 @contextlib.contextmanager
-def checkpoint_fits(run_dir: Path) -> Iterator[None]:
-    """One line, instead of a traceback, for a checkpoint whose tensors do not fit the run's
-    config (raised inside while its state is loaded into a trainer)."""
+def checkpoint_fits(run_dir: Path, name: str = "") -> Iterator[None]:
+    """One line, instead of a traceback, for a checkpoint (``name``, e.g. ``best.pt``) whose
+    tensors do not fit the run's config (raised inside while its state is loaded)."""
     try:
         yield
     except (KeyError, ValueError, RuntimeError, TypeError, AttributeError, IndexError) as e:
-        reason = str(e).splitlines()[0][:160]
+        reason = str(e).splitlines()[0][:160] if str(e) else type(e).__name__
         raise checkpoint.CheckpointError(
-            f"checkpoint in {run_dir} does not fit its config ({reason})"
+            f"checkpoint {name + ' ' if name else ''}in {run_dir} does not fit its config ({reason})"
         ) from None
 
 

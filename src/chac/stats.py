@@ -30,12 +30,17 @@ def bootstrap_ci(
     seed: int = 0,
 ) -> tuple[float, float]:
     """Percentile-bootstrap interval of ``statistic``: resample the runs with replacement."""
+    rng = np.random.default_rng(seed)
+    samples = _resamples(values, rng, resamples)
+    return _percentile_interval(np.array([statistic(s) for s in samples]), confidence)
+
+
+def _resamples(values: Sequence[float] | np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
+    """``n`` resamples of the runs with replacement, one per row."""
     x = np.asarray(values, dtype=np.float64).ravel()
     if x.size == 0:
         raise ValueError("bootstrap of no values")
-    rng = np.random.default_rng(seed)
-    samples = x[rng.integers(0, x.size, size=(resamples, x.size))]
-    return _percentile_interval(np.array([statistic(s) for s in samples]), confidence)
+    return x[rng.integers(0, x.size, size=(n, x.size))]
 
 
 def _percentile_interval(estimates: np.ndarray, confidence: float) -> tuple[float, float]:
@@ -55,13 +60,9 @@ def difference_ci(
     """Percentile-bootstrap interval of ``statistic(treatment) - statistic(baseline)``, the runs of
     each resampled with replacement on their own (independent seeds, as two configurations' runs
     are). An interval that holds 0 leaves the sign of the difference undecided."""
-    a = np.asarray(treatment, dtype=np.float64).ravel()
-    b = np.asarray(baseline, dtype=np.float64).ravel()
-    if a.size == 0 or b.size == 0:
-        raise ValueError("bootstrap of no values")
     rng = np.random.default_rng(seed)
-    samples_a = a[rng.integers(0, a.size, size=(resamples, a.size))]
-    samples_b = b[rng.integers(0, b.size, size=(resamples, b.size))]
+    samples_a = _resamples(treatment, rng, resamples)
+    samples_b = _resamples(baseline, rng, resamples)
     estimates = np.array([statistic(x) - statistic(y) for x, y in zip(samples_a, samples_b, strict=True)])
     return _percentile_interval(estimates, confidence)
 
