@@ -86,3 +86,64 @@ def test_the_readme_example_runs_as_written(tmp_path):
                             text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "test success" in result.stdout
+
+
+BAD_ARGUMENTS = [
+    (lambda: CHAC(seed=1.5), "CHAC: seed must be an integer, got 1.5"),
+    (lambda: CHAC(seed=True), "CHAC: seed must be an integer, got True"),
+    (lambda: CHAC(hidden=(64.5,)), "CHAC: hidden must be a list of integers"),
+    (lambda: CHAC(eta="0.5"), "CHAC: eta must be a number, got '0.5'"),
+    (lambda: CHAC(run_dir=5), "CHAC: run_dir must be a string, got 5"),
+    (lambda: CHAC(quiet="no"), "CHAC: quiet must be true or false, got 'no'"),
+    (lambda: CHAC(levels="2"), "CHAC: levels must be an integer"),
+    (lambda: CHAC(time_scales="4,,4"), "CHAC: time_scales must be a list of integers"),
+    (lambda: CHAC(5), "CHAC: env must be an env id, a gymnasium.Env or a function making one, got 5"),
+    (lambda: CHAC(None), "CHAC: env must be an env id"),
+    (lambda: HAC(seed="0"), "HAC: seed must be an integer"),
+    (lambda: CHAC.load(5), "CHAC.load: path must be a file path"),
+    (lambda: CHAC.load("x.pt", bogus=1), "CHAC.load: unknown option 'bogus'"),
+    (lambda: CHAC.load("x.pt", seed=1.5), "CHAC.load: seed must be an integer"),
+    (lambda: CHAC.load("x.pt", env=5), "CHAC.load: env must be an env id"),
+]
+
+
+@pytest.mark.parametrize(("make", "message"), BAD_ARGUMENTS)
+def test_a_bad_argument_is_a_config_error_naming_it(make, message):
+    """Not a TypeError or KeyError from deep inside numpy, torch or the dataclass (an outside audit
+    found each of these), and no value of the wrong type is silently taken (quiet="no" was True)."""
+    with pytest.raises(ConfigError) as caught:
+        make()
+    assert message in str(caught.value)
+
+
+def test_arguments_of_numpy_and_path_types_are_taken(tmp_path):
+    model = CHAC(
+        seed=np.int64(3), eta=np.float32(0.25), hidden=[32, 32], quiet=np.True_, run_dir=tmp_path / "r"
+    )
+    assert (model.config.seed, model.config.eta, model.config.hidden) == (3, 0.25, (32, 32))
+    assert model.config.quiet is True and model.config.run_dir == str(tmp_path / "r")
+
+
+def test_bad_calls_of_learn_save_and_predict_are_config_errors(tmp_path):
+    model = CHAC(seed=0, **SMALL)
+    for bad in (float("nan"), 1.5, "5", True):
+        with pytest.raises(ConfigError, match="learn: total_episodes must be an integer"):
+            model.learn(bad)
+    with pytest.raises(ConfigError, match="learn: callback must be a function"):
+        model.learn(20, callback=3)
+    with pytest.raises(ConfigError, match="save: path must be a file path"):
+        model.save(5)
+    good = {"observation": np.zeros(2), "desired_goal": np.zeros(2)}
+    assert model.predict(good).shape == (2,)
+    bad_observations = [
+        ({}, "a GoalEnv dict with 'observation'"),
+        (5, "a GoalEnv dict with 'observation'"),
+        ({"observation": np.zeros(2)}, "a GoalEnv dict with 'desired_goal'"),
+        ({**good, "observation": [1.0]}, "observation['observation'] must have shape (2,), got (1,)"),
+        ({**good, "desired_goal": np.zeros((2, 2))}, "observation['desired_goal'] must have shape (2,)"),
+        ({**good, "observation": ["a", "b"]}, "observation['observation'] must be numbers"),
+    ]
+    for observation, message in bad_observations:
+        with pytest.raises(ConfigError) as caught:
+            model.predict(observation)
+        assert message in str(caught.value)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -109,6 +110,8 @@ BAD_TRAIN_INPUTS = [
     (["--hidden", "64,x"], "comma-separated list of integers"),
     (["--hidden", ""], "--hidden must be positive"),
     (["--time-scales", "1,10"], "at least 2"),
+    (["--time-scales", "4,,4"], "--time-scales must be a comma-separated list of integers"),
+    (["--hidden", "64,"], "--hidden must be a comma-separated list of integers"),
     (["--time-scales", "99999999999999999999,4"], "at most 10,000,000 env steps per episode"),
     (["--levels", "4", "--time-scales", "100,100,100,11"], "at most 10,000,000 env steps per episode"),
     (["--levels", "5", "--time-scales", "2,2,2,2,2"], "--levels must be 1 to 4"),
@@ -190,6 +193,7 @@ def test_at_least_thirty_malformed_inputs_are_covered():
         ("colour = 'red'", "unknown option 'colour'"),
         ("eta = 'half'", "eta must be a number"),
         ("time_scales = 'a,b'", "list of integers"),
+        ("time-scales = [4, 4]\ntime_scales = [5, 5]", "option 'time_scales' is given twice"),
     ],
 )
 def test_bad_config_file_gets_one_line_and_status_2(tmp_path, content, message):
@@ -234,6 +238,32 @@ def test_existing_run_directory_is_not_overwritten(tmp_path):
     before = (run / "progress.csv").read_text()
     assert main(["train", "--run-dir", str(run), *TINY]) == 2
     assert (run / "progress.csv").read_text() == before
+
+
+def test_a_run_dir_holding_the_users_own_config_toml_is_refused(tmp_path, capsys):
+    """An outside audit: --run-dir at a folder of the user's overwrote their config.toml silently."""
+    folder = tmp_path / "my_experiment"
+    folder.mkdir()
+    (folder / "config.toml").write_text("# my own settings\nlr = 3\n")
+    assert main(["train", "--run-dir", str(folder), *TINY]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds a config.toml that is not a chac run's" in err[0]
+    assert (folder / "config.toml").read_text() == "# my own settings\nlr = 3\n"
+    assert not (folder / "progress.csv").exists()
+
+
+def test_resume_with_more_epochs_of_an_early_stopped_run_is_refused(tmp_path, capsys):
+    """It would train nothing; config.toml must keep the epochs the run was started with."""
+    run = tmp_path / "run"
+    args = ["--early-stop-success", "0", "--early-stop-epochs", "1", *tiny_args(epochs=3, time_scales=None)]
+    assert main(["train", "--run-dir", str(run), *args]) == 0
+    assert json.loads((run / "finished.json").read_text())["early_stop"] is True
+    config_before = (run / "config.toml").read_text()
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--epochs", "20"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "stopped early after epoch 1" in err[0] and "would train nothing" in err[0]
+    assert (run / "config.toml").read_text() == config_before
 
 
 @pytest.mark.parametrize(

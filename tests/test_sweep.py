@@ -6,6 +6,7 @@ import contextlib
 import csv
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -70,6 +71,26 @@ def test_ray_that_cannot_start_is_one_line(monkeypatch):
     with pytest.raises(ConfigError, match=r"^cannot start or reach Ray at local: The current node") as e:
         sweep_module.run_ray([], 1, None)
     assert "second line" not in str(e.value)
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]  # nothing listens on it once the socket is closed
+
+
+@pytest.mark.parametrize("address", ["127.0.0.1:{port}", "ray://127.0.0.1:{port}"])
+def test_an_unreachable_ray_address_is_one_line_within_seconds(tmp_path, address):
+    """An outside audit: ray.init retried an address where nothing listens for minutes."""
+    pytest.importorskip("ray")
+    address = address.format(port=_closed_port())
+    started = time.monotonic()
+    grid = ("--eta", "1", "--seeds", "0", "--epochs", "1")
+    out = sweep(tmp_path, *grid, "--backend", "ray", "--ray-address", address)
+    assert time.monotonic() - started < 45
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode == 2 and len(lines) == 1, out.stderr[-2000:]
+    assert f"cannot reach Ray at {address}: Connection refused" in lines[0]
 
 
 def test_parse_grid():

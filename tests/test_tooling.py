@@ -330,6 +330,16 @@ def test_a_run_found_twice_is_counted_once_and_few_runs_are_flagged(tmp_path, ca
     assert "2  " in out and out.rstrip().endswith("a bootstrap CI from so few is unreliable")
 
 
+def test_a_directory_named_twice_is_one_run_without_a_warning(tmp_path, capsys):
+    fake_run(tmp_path / "sweep", "h0", 1.0, 0, [0.0, 0.5])
+    fake_run(tmp_path / "sweep", "h1", 1.0, 1, [0.0, 0.7])
+    run = next((tmp_path / "sweep").iterdir())
+    for paths in ([run, run], [tmp_path / "sweep", run], [run, tmp_path / "sweep" / ".." / "sweep" / run.name]):
+        capsys.readouterr()
+        assert len(find_runs(paths)) == (2 if tmp_path / "sweep" in paths else 1)
+        assert "warning" not in capsys.readouterr().err
+
+
 def test_curves_by_steps_stop_where_a_run_stops(tmp_path):
     fake_run(tmp_path, "a0", 1.0, 0, [0.0, 0.2, 0.4, 0.6])  # up to 400 steps
     fake_run(tmp_path, "a1", 1.0, 1, [0.2, 0.4])  # interrupted at 200: the curve ends there

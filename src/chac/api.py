@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +26,29 @@ import gymnasium as gym
 import numpy as np
 
 from chac import checkpoint
-from chac.config import ConfigError, TrainConfig, resolve
+from chac.config import ConfigError, TrainConfig, coerce, resolve
 from chac.envs.base import goal_reached
 from chac.trainer import Trainer
 
 EnvLike = str | gym.Env | Callable[[], gym.Env]
 """An env id, an env instance (used for training and test episodes) or a function making one."""
+
+
+def _checked_options(caller: str, options: dict[str, Any]) -> dict[str, Any]:
+    """Keyword options checked as the CLI checks its flags: an unknown name or a value of the wrong
+    type is a :class:`ConfigError` naming the argument, not an error from deep inside training."""
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(options) - names)
+    if unknown:
+        raise ConfigError(f"{caller}: unknown option {unknown[0]!r} (see chac train --help)")
+    return {name: coerce(name, value, caller, strict=True) for name, value in options.items()}
+
+
+def _check_env(caller: str, env: Any) -> None:
+    if not (isinstance(env, str | gym.Env) or callable(env)):
+        raise ConfigError(
+            f"{caller}: env must be an env id, a gymnasium.Env or a function making one, got {env!r}"
+        )
 
 
 def _env_id(env: EnvLike) -> str:
@@ -51,10 +70,11 @@ class CHAC:
     def __init__(
         self, env: EnvLike = TrainConfig.env, eta: float | None = None, seed: int = 0, **options: Any
     ):
-        values = {"env": _env_id(env), "eta": self.default_eta if eta is None else eta, "seed": seed}
-        unknown = sorted(set(options) - {f.name for f in dataclasses.fields(TrainConfig)})
-        if unknown:
-            raise ConfigError(f"unknown option {unknown[0]!r} (see chac train --help)")
+        caller = type(self).__name__
+        _check_env(caller, env)
+        values = {"eta": self.default_eta if eta is None else eta, "seed": seed}
+        checked = _checked_options(caller, {**values, **options, "env": _env_id(env)})
+        values, options = {k: checked.pop(k) for k in ("env", "eta", "seed")}, checked
         # The env's preset applies by its id (an instance of a chac env included), then the options.
         config, self.origin = resolve({}, {**values, **options})
         self._trainer = Trainer(config, env=None if isinstance(env, str) else env)
@@ -95,8 +115,12 @@ class CHAC:
         ``callback(row)`` gets each epoch's metrics row; returning False stops after that epoch.
         Calling ``learn`` again continues where the last call stopped (same run directory).
         """
+        if isinstance(total_episodes, bool) or not isinstance(total_episodes, numbers.Integral):
+            raise ConfigError(f"learn: total_episodes must be an integer, got {total_episodes!r}")
         if total_episodes <= 0:
-            raise ConfigError(f"total_episodes must be positive, got {total_episodes}")
+            raise ConfigError(f"learn: total_episodes must be positive, got {total_episodes}")
+        if callback is not None and not callable(callback):
+            raise ConfigError(f"learn: callback must be a function of the metrics row, got {callback!r}")
         t = self._trainer
         more = math.ceil(total_episodes / t.config.train_episodes)
         t.config = dataclasses.replace(t.config, epochs=t.epoch + more)
@@ -108,14 +132,17 @@ class CHAC:
 
     def save(self, path: str | Path) -> Path:
         """Everything needed to continue training or to act (written atomically)."""
-        path = Path(path)
+        path = _checked_path("save", path)
         checkpoint.save_atomic(self._trainer.state_dict(), path)
         return path
 
     @classmethod
     def load(cls, path: str | Path, env: EnvLike | None = None, **changes: Any) -> CHAC:
         """A model saved by :meth:`save`; ``env`` replaces the saved env id (e.g. an instance)."""
-        state = checkpoint.load(path)
+        if env is not None:
+            _check_env("CHAC.load", env)
+        changes = _checked_options("CHAC.load", changes)
+        state = checkpoint.load(_checked_path("CHAC.load", path))
         saved = {k: tuple(v) if isinstance(v, list) else v for k, v in state["config"].items()}
         saved["run_dir"] = ""  # a later learn() writes a run directory of its own
         saved.update(changes)
@@ -148,8 +175,8 @@ class CHAC:
         """
         h = self.hierarchy
         spec = h.spec
-        state = np.asarray(observation["observation"], dtype=np.float64)
-        desired = np.asarray(observation["desired_goal"], dtype=np.float64)
+        state = _observation_part(observation, "observation", spec.state_dim)
+        desired = _observation_part(observation, "desired_goal", spec.goal_dim)
         if self._desired is None or not np.array_equal(desired, self._desired):
             self.reset()
             self._desired = desired
@@ -174,6 +201,28 @@ class CHAC:
         action = h.levels[0].act(state, goals[0], explore)
         self._budget = [b - 1 for b in self._budget]
         return action.astype(np.float32)
+
+
+def _checked_path(caller: str, path: Any) -> Path:
+    if not isinstance(path, str | os.PathLike):
+        raise ConfigError(f"{caller}: path must be a file path (str or os.PathLike), got {path!r}")
+    return Path(path)
+
+
+def _observation_part(observation: Any, key: str, dim: int) -> np.ndarray:
+    """``observation[key]`` as a float vector of ``dim`` numbers, or one line saying what is wrong."""
+    if not isinstance(observation, Mapping) or key not in observation:
+        raise ConfigError(
+            f"predict: the observation must be a GoalEnv dict with {key!r}, got {observation!r}"
+        )
+    try:
+        part = np.asarray(observation[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        got = observation[key]
+        raise ConfigError(f"predict: observation[{key!r}] must be numbers, got {got!r}") from None
+    if part.shape != (dim,):
+        raise ConfigError(f"predict: observation[{key!r}] must have shape ({dim},), got {part.shape}")
+    return part
 
 
 class HAC(CHAC):

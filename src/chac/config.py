@@ -10,11 +10,15 @@ import ast
 import dataclasses
 import inspect
 import math
+import numbers
+import os
 import textwrap
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from chac.errors import ConfigError
 from chac.presets import preset_for
@@ -314,50 +318,71 @@ for _f in fields(TrainConfig):
         FIELD_TYPES[_f.name] = tuple if isinstance(_default, tuple) else type(_default)
 
 
-def coerce(name: str, value: Any, source: str) -> Any:
-    """A value from a config file or the command line, checked against the field's type."""
+def _list_items(value: str) -> list[str]:
+    """The items of a comma-separated list; an empty item (``4,,4``, ``4,``) is an error, not skipped."""
+    if not value.strip():
+        return []
+    items = [v.strip() for v in value.split(",")]
+    if not all(items):
+        raise ValueError
+    return items
+
+
+def _holds_text(value: Any) -> bool:
+    return isinstance(value, list | tuple) and any(isinstance(item, str) for item in value)
+
+
+def coerce(name: str, value: Any, source: str, strict: bool = False) -> Any:
+    """A value from a config file or the command line, checked against the field's type.
+
+    ``strict`` (the Python API's arguments): a number or flag must be given as one, not as text
+    (``eta="0.5"``), and a path field also takes an ``os.PathLike``."""
     kind = FIELD_TYPES[name]
     where = f"{source}: {name}" if source != "command line" else f"--{_flag(name)}"
     try:
+        if strict and kind is not str and (isinstance(value, str) or _holds_text(value)):
+            raise TypeError
+        if strict and kind is str and isinstance(value, os.PathLike) and name.endswith("dir"):
+            return os.fspath(value)
         if kind is Floats:
             if isinstance(value, str):
-                items = [v.strip() for v in value.split(",") if v.strip()]
+                items = _list_items(value)
             elif isinstance(value, list | tuple):
                 items = list(value)
-            elif isinstance(value, int | float) and not isinstance(value, bool):
+            elif isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_):
                 items = [value]
             else:
                 raise TypeError
-            if any(isinstance(item, bool) for item in items):
+            if any(isinstance(item, bool | np.bool_) for item in items):
                 raise TypeError
             return tuple(float(item) for item in items)
         if kind is tuple:
             if isinstance(value, str):
-                items = [v.strip() for v in value.split(",") if v.strip()]
+                items = _list_items(value)
             elif isinstance(value, list | tuple):
                 items = list(value)
-            elif isinstance(value, int) and not isinstance(value, bool):
+            elif isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_):
                 items = [value]
             else:
                 raise TypeError
             out = []
             for item in items:
-                if isinstance(item, bool | float):
+                if isinstance(item, bool | float | np.bool_ | np.floating):
                     raise TypeError
                 out.append(int(item))
             return tuple(out)
         if kind is bool:
-            if isinstance(value, bool):
-                return value
+            if isinstance(value, bool | np.bool_):
+                return bool(value)
             if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
                 return value.lower() in ("true", "1")
             raise TypeError
         if kind is int:
-            if isinstance(value, bool | float):
+            if isinstance(value, bool | float | np.bool_ | np.floating):
                 raise TypeError
             return int(value)
         if kind is float:
-            if isinstance(value, bool):
+            if isinstance(value, bool | np.bool_):
                 raise TypeError
             return float(value)
         if not isinstance(value, str):
@@ -372,6 +397,8 @@ def coerce(name: str, value: Any, source: str) -> Any:
             bool: "true or false",
             str: "a string",
         }[kind]
+        if strict:  # a Python argument is a list or tuple, not text
+            expected = expected.replace("comma-separated ", "")
         raise ConfigError(f"{where} must be {expected}, got {value!r}") from None
 
 
@@ -409,10 +436,15 @@ def read_config_file(path: str | Path, tables: tuple[str, ...] = ()) -> tuple[di
             allowed = ", ".join(f"[{t}]" for t in ("train", *tables))
             raise ConfigError(f"config file {p}: unknown table [{key}] (options: at the top or in {allowed})")
     out: dict[str, Any] = {}
+    spelled: dict[str, str] = {}
     for key, value in raw.items():
         name = key.replace("-", "_")
         if name not in FIELD_TYPES:
             raise ConfigError(f"config file {p}: unknown option {key!r}")
+        if name in spelled:  # time-scales and time_scales are one option; which one was meant?
+            twice = f"({spelled[name]!r} and {key!r})"
+            raise ConfigError(f"config file {p}: option {name!r} is given twice {twice}")
+        spelled[name] = key
         out[name] = coerce(name, value, str(p))
     return out, extra
 

@@ -98,6 +98,7 @@ def load_run(run_dir: Path) -> Run:
 def find_runs(paths: list[str | Path]) -> list[Run]:
     """Every run directory (one holding progress.csv) given or found below the given paths."""
     runs: list[Run] = []
+    seen: set[Path] = set()
     for p in map(Path, paths):
         if not p.exists():
             raise ConfigError(f"no such run or sweep directory: {p}")
@@ -108,7 +109,10 @@ def find_runs(paths: list[str | Path]) -> list[Run]:
         )
         if not found:
             raise ConfigError(f"no runs (progress.csv) in {p}")
-        runs += [load_run(d) for d in found]
+        # A directory named twice (``report X X``, a sweep and one of its runs) is one run, no warning.
+        fresh = [d for d in found if d.resolve() not in seen]
+        seen.update(d.resolve() for d in fresh)
+        runs += [load_run(d) for d in fresh]
     runs = [r for r in runs if r.rows]
     if not runs:
         raise ConfigError("the runs have no finished epoch yet")

@@ -16,6 +16,7 @@ import os
 import subprocess
 import sys
 import time
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -127,6 +128,16 @@ def make_run_dir(config: TrainConfig) -> Path:
     return path
 
 
+def _is_run_config(path: Path) -> bool:
+    """Whether a config.toml is one chac wrote for a run (its options under [train], beside the
+    chac version), not the user's own file in a folder given as --run-dir."""
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    return isinstance(raw.get("train"), dict) and "chac_version" in raw
+
+
 def claim_run_dir(path: Path, config: TrainConfig, lock: RunLock, restarted: bool) -> None:
     """Start a new run in ``path``, whose ``lock`` the caller holds: refused (and the lock released)
     where the directory already holds a run, then config.toml is written.
@@ -139,6 +150,12 @@ def claim_run_dir(path: Path, config: TrainConfig, lock: RunLock, restarted: boo
             what = "progress.csv" if has_rows(path / "progress.csv") else "checkpoints"
             raise ConfigError(
                 f"run directory {path} already holds a run ({what}); continue it with --resume {path}"
+            )
+        if (path / "config.toml").exists() and not _is_run_config(path / "config.toml"):
+            lock.release()
+            raise ConfigError(
+                f"run directory {path} holds a config.toml that is not a chac run's; chac would "
+                "overwrite it with the run's own: choose another --run-dir"
             )
         # Killed before its first checkpoint: nothing of it can be continued, so the same
         # command starts it again rather than sending the user round in a circle.

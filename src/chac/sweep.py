@@ -14,6 +14,7 @@ import multiprocessing
 import os
 import shutil
 import signal
+import socket
 import sys
 import threading
 import time
@@ -429,6 +430,22 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
     return sorted(results, key=lambda r: r["run_dir"])
 
 
+def _check_reachable(address: str, timeout_s: float = 10.0) -> None:
+    """One line within seconds where nothing listens at ``host:port`` (or ``ray://host:port``):
+    ``ray.init`` would retry there for minutes. Other forms (``auto``) are Ray's to resolve."""
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    if not colon or not port.isdigit():
+        return
+    try:
+        with socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout=timeout_s):
+            pass
+    except (OSError, OverflowError) as e:
+        reason = getattr(e, "strerror", None) or str(e) or type(e).__name__
+        raise ConfigError(
+            f"cannot reach Ray at {address}: {reason} (is a Ray head node, `ray start --head`, running?)"
+        ) from None
+
+
 def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> list[dict[str, Any]]:
     """The same grid through Ray Tune (one CPU per run), on a cluster or on local Ray.
 
@@ -450,6 +467,7 @@ def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> li
     init_args["logging_level"] = "WARNING"
     logging.getLogger("ray.tune").setLevel(logging.WARNING)
     if address:
+        _check_reachable(address)
         init_args["address"] = address
     else:
         init_args["num_cpus"] = workers

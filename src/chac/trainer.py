@@ -238,6 +238,14 @@ class Trainer:
                         f"--epochs {epochs} is fewer than the {trainer.epoch} epochs {run_dir} has "
                         f"run; give at least {trainer.epoch} (its config.toml says {planned_epochs})"
                     )
+                if epochs is not None and epochs > trainer.epoch and trainer.should_stop():
+                    # It would train nothing (the early stop holds at once), and config.toml
+                    # would say epochs it never ran.
+                    raise ConfigError(
+                        f"{run_dir} stopped early after epoch {trainer.epoch} (mean test success of its last "
+                        f"{config.early_stop_epochs} epochs >= {config.early_stop_success:g}): "
+                        f"--epochs {epochs} would train nothing; start a new run to train further"
+                    )
                 if config.epochs != planned_epochs:
                     chac.run_dir.update_run_config(run_dir, config)
             trainer._lock = lock
