@@ -88,7 +88,8 @@ def task_runs(
             done[float(c["eta"])].append(run)
         else:
             short.append(run)
-    return done, short, epochs, options
+    # By seed, as `chac report` orders them: the bootstrap intervals are then the report's.
+    return {eta: sorted(runs, key=_seed) for eta, runs in done.items()}, short, epochs, options
 
 
 def table() -> str:

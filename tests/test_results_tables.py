@@ -132,6 +132,35 @@ def test_the_results_table_matches_the_committed_runs():
     assert module.embedded(ROOT / "docs/results/README.md", "results") == module.table()
 
 
+def test_chac_report_over_a_tasks_runs_prints_the_tables_cells(capsys):
+    """The doc says `chac report` over a task's runs prints its cells: every task and configuration
+    of the table with runs, its IQM and interval as report prints them (3 decimals), rounded."""
+    from chac.cli import main
+
+    module = _results_module()
+    checked = 0
+    for stem, _task, _paper, folders, variant, _suffix, _ in module._task_variants():
+        done, _short, epochs, _options = module.task_runs(stem, folders, variant)
+        runs = [r for rs in done.values() for r in rs]
+        if not runs:
+            continue
+        assert main(["report", "--group-by", "eta", *(str(r.path) for r in runs)]) == 0
+        printed: dict[str, list[str]] = {}
+        for line in capsys.readouterr().out.splitlines():  # the table's lines come before the differences'
+            if line.strip():
+                printed.setdefault(line.split()[0], line.split())
+        for eta, group in done.items():
+            if not group:
+                continue
+            fields = printed[f"eta={eta:g}"]
+            cell = module._cell([r.rows[-1]["test/success"] for r in group])
+            iqm, low, high = float(fields[4]), float(fields[5].strip("[,")), float(fields[6].strip("]"))
+            assert cell == f"{iqm:.2f} [{low:.2f}, {high:.2f}]", (stem, variant, eta)
+            checked += 1
+    rows = [line for line in module.table().splitlines() if line.startswith("| ") and "none yet" not in line]
+    assert checked == len(rows) - 1 >= 15  # every row with runs (the header aside)
+
+
 def test_the_figures_are_drawn_per_task_with_runs_and_a_stale_one_is_removed(tmp_path, monkeypatch):
     module = _results_module()
     # A task without runs (its figure left from an earlier protocol) beside the real ones.
@@ -326,7 +355,7 @@ def test_the_ant_four_rooms_statement_holds_in_the_committed_runs():
     doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
     for claim in (
         "HAC's seeds ended at 0.68, 0.00, 0.24, 0.24 and 0.56: 0.35 [0.08, 0.64],",
-        "CHAC eta 0.5's ended at 0.00, 0.60, 0.52, 0.80 and 0.72: 0.61 [0.20, 0.77],",
+        "CHAC eta 0.5's ended at 0.00, 0.60, 0.52, 0.80 and 0.72: 0.61 [0.17, 0.77],",
         "(CHAC minus HAC, each configuration's seeds resampled on their own, `chac.stats.difference_ci`) "
         "is [-0.23, 0.57]: it holds 0",
         "(HAC seed 1, CHAC seed 0); CHAC seed 4 reached none until 1,200 episodes, then rose to 0.76 at "

@@ -290,6 +290,33 @@ def test_report_prints_final_success_per_configuration(tmp_path, capsys):
     ]
 
 
+def test_report_prints_the_difference_from_hac_and_whether_the_seeds_decide_it(tmp_path, capsys):
+    """Ant four rooms' final test successes (docs/results): the same interval as the results doc,
+    whatever order the run directories are given in."""
+    hac, chac = [0.68, 0.0, 0.24, 0.24, 0.56], [0.0, 0.6, 0.52, 0.8, 0.72]
+    dirs = [fake_run(tmp_path, f"h{seed}", 1.0, seed, [0.0, v]) for seed, v in enumerate(hac)]
+    dirs += [fake_run(tmp_path, f"c{seed}", 0.5, seed, [0.0, v]) for seed, v in enumerate(chac)]
+    fake_run(tmp_path, "far", 0.25, 0, [1.0])  # one run far above: its interval excludes 0
+    outputs = []
+    for order in (dirs + [tmp_path / "far"], [tmp_path / "far", *reversed(dirs)]):
+        assert main(["report", *map(str, order)]) == 0
+        outputs.append(capsys.readouterr().out)
+    assert outputs[0] == outputs[1]
+    lines = outputs[0].splitlines()
+    assert "IQM difference from eta=1 and its 95% bootstrap CI" in outputs[0]
+    assert next(line for line in lines if line.startswith("eta=0.5") and "[-" in line).split() == [
+        "eta=0.5", "+0.267", "[-0.227,", "+0.573]", "undecided"
+    ]
+    assert next(line for line in lines if line.startswith("eta=0.25") and "higher" in line)
+    assert main(["report", str(tmp_path), "--baseline", "eta=0.5"]) == 0
+    swapped = capsys.readouterr().out.splitlines()[-1]  # the difference lines: eta=0.25's, then eta=1's
+    assert swapped.split()[:2] == ["eta=1", "-0.267"] and swapped.endswith("undecided")
+    assert main(["report", str(tmp_path), "--baseline", "eta=2"]) == 2
+    assert "--baseline 'eta=2' is not a configuration of the table (eta=0.25, eta=0.5, eta=1)" in (
+        capsys.readouterr().err
+    )
+
+
 def test_plot_and_report_errors_are_one_line(tmp_path):
     for args in (["plot", str(tmp_path / "none"), "--out", "x.png"], ["report", str(tmp_path)]):
         result = subprocess.run(
@@ -334,7 +361,8 @@ def test_a_directory_named_twice_is_one_run_without_a_warning(tmp_path, capsys):
     fake_run(tmp_path / "sweep", "h0", 1.0, 0, [0.0, 0.5])
     fake_run(tmp_path / "sweep", "h1", 1.0, 1, [0.0, 0.7])
     run = next((tmp_path / "sweep").iterdir())
-    for paths in ([run, run], [tmp_path / "sweep", run], [run, tmp_path / "sweep" / ".." / "sweep" / run.name]):
+    again = tmp_path / "sweep" / ".." / "sweep" / run.name
+    for paths in ([run, run], [tmp_path / "sweep", run], [run, again]):
         capsys.readouterr()
         assert len(find_runs(paths)) == (2 if tmp_path / "sweep" in paths else 1)
         assert "warning" not in capsys.readouterr().err

@@ -162,6 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("paths", nargs="+", metavar="RUN_DIR_OR_SWEEP")
     report.add_argument("--metric", default="test/success", help="a progress.csv column")
     report.add_argument("--group-by", default=None, help="config key to group runs by")
+    report.add_argument(
+        "--baseline",
+        default=None,
+        metavar="CONFIGURATION",
+        help="compare every other configuration with this one (a label of the table): the difference "
+        "of the IQMs and its 95%% bootstrap interval [default: eta=1, HAC, where the runs hold it]",
+    )
 
     sweep = sub.add_parser(
         "sweep",
@@ -346,7 +353,34 @@ def _report(args: argparse.Namespace) -> int:
         )
     if any(len(runs) < 5 for runs in groups.values()):
         print("* fewer than 5 runs: a bootstrap CI from so few is unreliable")
+    _print_differences(groups, args.metric, args.baseline)
     return 0
+
+
+def _print_differences(groups: dict[str, list[Any]], metric: str, baseline: str | None) -> None:
+    """Each configuration's IQM minus the baseline's, with the bootstrap interval of that difference
+    (each configuration's runs resampled on their own): whether the seeds decide its sign."""
+    from chac.stats import difference_ci, iqm
+
+    if baseline is None:
+        baseline = "eta=1" if "eta=1" in groups else None
+        if baseline is None:
+            return
+    elif baseline not in groups:
+        labels = ", ".join(groups)
+        raise ConfigError(f"--baseline {baseline!r} is not a configuration of the table ({labels})")
+    others = [label for label in groups if label != baseline]
+    if not others:
+        return
+    finals = {label: [r.rows[-1][metric] for r in runs] for label, runs in groups.items()}
+    width = max(len("configuration"), *(len(k) for k in others))
+    note = "an interval holding 0 leaves the sign open"
+    print(f"\nIQM difference from {baseline} and its 95% bootstrap CI ({note})")
+    for label in others:
+        diff = iqm(finals[label]) - iqm(finals[baseline])
+        low, high = difference_ci(finals[label], finals[baseline])
+        verdict = "higher" if low > 0 else "lower" if high < 0 else "undecided"
+        print(f"{label:<{width}}  {diff:+.3f}  [{low:+.3f}, {high:+.3f}]  {verdict}")
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from chac.config import TrainConfig
 from chac.errors import ConfigError
 
 FINISHED = "finished.json"
@@ -92,6 +93,10 @@ def load_run(run_dir: Path) -> Run:
         config = {}
     if not isinstance(config, dict):  # e.g. `train = 5`: not a run's config
         config = {}
+    if config:
+        # An option added after the run was made (input_norm, say) takes its default, which is what
+        # chac did before the option existed: otherwise older runs would form a group of their own.
+        config = {**TrainConfig().to_dict(), **config}
     return Run(run_dir, config, read_progress(run_dir / "progress.csv"))
 
 
@@ -166,7 +171,13 @@ def group_runs(runs: list[Run], by: str | None = None) -> dict[str, list[Run]]:
         else:
             label = str(r.config.get("env", r.path.name))
         groups[label].append(r)
-    return dict(sorted(groups.items()))
+    # Runs by seed: a bootstrap interval over them is then the same whatever order the paths came in.
+    order = lambda r: (_seed_key(r.config.get("seed")), str(r.path))  # noqa: E731
+    return {label: sorted(rs, key=order) for label, rs in sorted(groups.items())}
+
+
+def _seed_key(seed: Any) -> tuple[int, str]:
+    return (0, f"{seed:020d}") if isinstance(seed, int) and seed >= 0 else (1, repr(seed))
 
 
 def _fmt(value: Any) -> str:
