@@ -101,6 +101,20 @@ def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig):
     assert rows(cut) == rows(whole)
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="POSIX")
+def test_sigusr1_prints_the_stacks_and_the_run_goes_on(tmp_path):
+    """How to see where a run that seems stuck is: kill -USR1 PID."""
+    one = tiny_args(train_episodes=1, hidden="16,16", forward_model_hidden=16, pretrain_episodes=0)
+    proc = _training_past_its_first_checkpoint(tmp_path / "run", "--epochs", "200", *one)
+    proc.send_signal(signal.SIGUSR1)
+    time.sleep(1.0)
+    assert proc.poll() is None  # not ended by the signal
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "most recent call first" in err and "chac/trainer.py" in err, err[-2000:]
+
+
 API_SCRIPT = """
 import sys
 import chac

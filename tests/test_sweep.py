@@ -186,19 +186,43 @@ def _start_sweep(sweep_dir: Path, *extra: str) -> subprocess.Popen:
     )
 
 
+def _sweep_with_two_runs_going(tmp_path: Path, *extra: str) -> tuple[Path, subprocess.Popen]:
+    """A sweep of 8 long runs, returned once both workers' first runs have checkpointed an epoch."""
+    sweep_dir = tmp_path / "s"
+    proc = _start_sweep(sweep_dir, *extra)
+    _wait_for_runs(sweep_dir, proc, 2)
+    return sweep_dir, proc
+
+
 def _wait_for_runs(sweep_dir: Path, proc: subprocess.Popen, n: int) -> None:
-    deadline = time.time() + 120
+    # Generous: on a loaded 2-core machine Ray's dozen processes took over two minutes to start.
+    deadline = time.time() + 300
     while len(list(sweep_dir.glob("*/checkpoints/latest.pt"))) < n:
         assert time.time() < deadline and proc.poll() is None
         time.sleep(0.1)
 
 
+def _communicate_or_dump_stacks(proc: subprocess.Popen, sweep_dir: Path, timeout: float) -> str:
+    """The sweep's stderr once it exits; if it has not within ``timeout``, every process of its
+    group prints its threads' stacks (chac's SIGUSR1) and the test fails with them, to show where
+    it hung (seen once in about ten runs, cause unknown)."""
+    try:
+        return proc.communicate(timeout=timeout)[1]
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGUSR1)
+        time.sleep(3)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        err = proc.communicate()[1]
+        logs = "\n".join(f"--- {p}\n{p.read_text()[-800:]}" for p in sorted(sweep_dir.glob("*/train.log")))
+        pytest.fail(f"the sweep had not exited {timeout:g} s after the signal; its stderr:\n{err}\n{logs}")
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("how", ["ctrl-c to the group", "sigterm to the parent", "hangup to the group"])
 def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
-    sweep_dir = tmp_path / "s"
-    proc = _start_sweep(sweep_dir)
-    _wait_for_runs(sweep_dir, proc, 2)
+    sweep_dir, proc = _sweep_with_two_runs_going(tmp_path)
     started = time.time()
     if how.startswith("ctrl-c"):
         os.killpg(proc.pid, signal.SIGINT)
@@ -206,7 +230,7 @@ def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
         os.killpg(proc.pid, signal.SIGHUP)
     else:
         os.kill(proc.pid, signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    err = _communicate_or_dump_stacks(proc, sweep_dir, timeout=60)
     assert time.time() - started < 60
     assert proc.returncode == 130, err
     lines = err.strip().splitlines()
@@ -222,6 +246,19 @@ def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
     # The same command continues: the stopped runs resume, the others start.
     logs = [p.read_text() for p in sweep_dir.glob("*/train.log")]
     assert all("epoch   1" in log for log in logs)  # the workers' per-epoch lines
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigusr1_to_the_group_prints_every_workers_stack_and_the_sweep_goes_on(tmp_path):
+    sweep_dir, proc = _sweep_with_two_runs_going(tmp_path)
+    os.killpg(proc.pid, signal.SIGUSR1)
+    time.sleep(2)
+    assert proc.poll() is None
+    os.killpg(proc.pid, signal.SIGINT)
+    err = _communicate_or_dump_stacks(proc, sweep_dir, timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    assert err.count("in run_one") == 2 and "chac/trainer.py" in err, err[-3000:]  # both workers'
+    assert "in run_local" in err  # and the sweep's own
 
 
 def _spawned_workers(parent: int) -> list[int]:
@@ -288,9 +325,7 @@ def test_a_sweep_under_nohup_outlives_its_terminal(tmp_path, backend):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_workers_do_not_outlive_a_killed_sweep(tmp_path):
-    sweep_dir = tmp_path / "s"
-    proc = _start_sweep(sweep_dir)
-    _wait_for_runs(sweep_dir, proc, 2)
+    sweep_dir, proc = _sweep_with_two_runs_going(tmp_path)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     deadline = time.time() + 60
@@ -319,9 +354,7 @@ it by about three minutes (measured), then end by themselves; they run no chac c
 @pytest.mark.parametrize("how", ["ctrl-c to the group", "hangup to the group", "sigkill to the parent"])
 def test_a_ray_sweep_stops_on_one_signal_and_its_trials_end_with_it(tmp_path, how):
     pytest.importorskip("ray")
-    sweep_dir = tmp_path / "s"
-    proc = _start_sweep(sweep_dir, "--backend", "ray")
-    _wait_for_runs(sweep_dir, proc, 2)
+    sweep_dir, proc = _sweep_with_two_runs_going(tmp_path, "--backend", "ray")
     started = time.time()
     if how.startswith("sigkill"):
         os.kill(proc.pid, signal.SIGKILL)

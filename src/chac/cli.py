@@ -20,7 +20,7 @@ from typing import Any, NoReturn
 from chac.checkpoint import CheckpointError
 from chac.config import FIELD_TYPES, ConfigError, Floats, TrainConfig, coerce, field_docs, load_config_file
 from chac.errors import EnvFault, NonFiniteError, RunFault, SweepInterrupted, TrainingInterrupted
-from chac.stop_signals import outlive_the_terminal
+from chac.stop_signals import dump_stacks_on_sigusr1, outlive_the_terminal
 
 EXIT_USAGE = 2
 
@@ -440,6 +440,7 @@ COMMANDS = {"train": _train, "eval": _eval, "plot": _plot, "report": _report, "s
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    dump_stacks_on_sigusr1()  # kill -USR1: where is it stuck? (stacks to stderr; it goes on)
     # A closed terminal stops a run like SIGTERM does (SIGHUP); no print to it may end the run first.
     with outlive_the_terminal():
         return _run_command(argv)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import faulthandler
 import os
 import signal
 import sys
@@ -31,6 +32,14 @@ def install_stop_handler(handler: Callable[[int, Any], None]) -> dict[int, Any]:
             continue
         previous[sig] = signal.signal(sig, handler)
     return previous
+
+
+def dump_stacks_on_sigusr1() -> None:
+    """``kill -USR1 PID`` prints every thread's Python stack to stderr and the process goes on: how
+    to see where a run or a sweep worker that seems stuck is (on POSIX; elsewhere nothing)."""
+    sigusr1 = getattr(signal, "SIGUSR1", None)
+    if sigusr1 is not None and signal.getsignal(sigusr1) == signal.SIG_DFL:
+        faulthandler.register(sigusr1, all_threads=True, chain=False)
 
 
 def restore_handlers(previous: dict[int, Any]) -> None:

@@ -43,6 +43,7 @@ from chac.run_dir import holds_finished_epochs
 from chac.run_lock import RunLock
 from chac.stop_signals import (
     STOP_SIGNALS,
+    dump_stacks_on_sigusr1,
     install_stop_handler,
     print_in_signal_handler,
     restore_handlers,
@@ -329,6 +330,7 @@ def _watch_parent(parent: int, stop: Any) -> None:
     global _STOP, _PARENT
     _STOP, _PARENT = stop, parent
     install_stop_handler(_mark_stopped)
+    dump_stacks_on_sigusr1()  # a fresh interpreter: chac.cli.main's registration is not inherited
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # blocked by run_local while it spawned us
     if os.getppid() != parent:  # the parent died before the death signal was armed
