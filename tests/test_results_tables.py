@@ -315,6 +315,53 @@ def test_the_fetch_collapse_paragraph_holds_in_the_committed_runs():
     assert round(arm0.column("level0/subgoal_success")[1], 2) == 0.93 and "(0.93 at 200 episodes)" in doc
 
 
+def test_the_fetch_chac_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, Fetch reacher CHAC eta 0.25 with raw inputs: finals, when level 0
+    learned and collapsed (against HAC's), seed 1's best epoch, the dead r_c, the core-hours."""
+    from chac.results import load_run
+
+    results = ROOT / "docs/results"
+    doc = " ".join((results / "README.md").read_text().split())
+    folder = results / "reproduction/fetch_reacher"
+    chac = {s: load_run(folder / f"chac-FetchReacher-v0__chac-eta0.25__{s}") for s in (0, 1)}
+    hac = {s: load_run(folder / f"chac-FetchReacher-v0__hac__{s}") for s in range(3)}
+    assert all(len(r.rows) == 20 and r.rows[-1]["test/success"] == 0.0 for r in chac.values())
+
+    def episodes_where(run, column, test):
+        return [int(row["episodes"]) for row in run.rows if test(row[column])]
+
+    def reached_all(v: float) -> bool:
+        return round(v, 2) == 1
+
+    full = {s: episodes_where(r, "level0/subgoal_success", reached_all) for s, r in chac.items()}
+    assert full == {0: [200, 500, 700], 1: [300, 400, 500, 900, 1100]}
+    level0 = {s: r.column("level0/subgoal_success") for s, r in chac.items()}
+    assert max(level0[0][13:]) < 0.005 < level0[0][12] and max(level0[1][14:]) < 0.005 < level0[1][13]
+    loss = {s: r.column("level0/critic_loss") for s, r in chac.items()}
+    before = loss[0][7:11] + loss[1][10:15]  # the four or five epochs before each collapse
+    after = [x for s, first in ((0, 13), (1, 15)) for x in loss[s][first:]]
+    assert min(before) > 0.2 and max(before) < 0.6 and min(after) > 2.25 and round(max(after), 1) == 3.3
+    hac_collapse = {s: episodes_where(hac[s], "level0/critic_loss", lambda v: v > 2)[0] for s in (1, 2)}
+    assert hac_collapse == {1: 600, 2: 500}
+    assert chac[1].column("test/success")[12:14] == [1.0, 0.88]
+    assert max(chac[0].column("test/success")) == 0.04
+    assert max(max(r.column("test/success")) for r in hac.values()) == 0.6
+    p90 = {lv: max(max(r.column(f"level{lv}/curiosity_p90")) for r in chac.values()) for lv in (0, 1)}
+    assert round(p90[0], 3) == -0.998 and round(p90[1], 3) == -0.986
+    assert {round(r.rows[-1]["wall_time"] / 3600, 1) for r in chac.values()} == {1.6}
+    for claim in (
+        "seed 0 at 200, 500 and 700 episodes; seed 1 from 300 to 500, at 900 and at 1,100",
+        "fell below 0.005 for good from 1,400 (seed 0) and 1,500 (seed 1) episodes",
+        "rising from 0.3-0.6 in the epochs before to 2.3-3.3; HAC's collapsed at 500 and 600 episodes "
+        "(seeds 2 and 1)",
+        "top level reached 1.00 of its test goals at 1,300 episodes and 0.88 at 1,400",
+        "seed 0's never passed 0.04",
+        "p90 of r_c at most -0.998 at level 0 and -0.986 at level 1",
+        "1.6 core-hours each",
+    ):
+        assert claim in doc, claim
+
+
 def test_the_ant_four_rooms_statement_holds_in_the_committed_runs():
     """docs/results/README.md, Ant four rooms: each number of its bullet, from the CSVs."""
     from chac.results import find_runs
@@ -754,7 +801,9 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"Ant reacher HAC {iqm['Ant reacher', hac]} and CHAC eta 0.5 {iqm['Ant reacher', chac]}",
         f"Ant four rooms HAC {iqm['Ant four rooms', hac]} and CHAC eta 0.5 {iqm['Ant four rooms', chac]}",
         f"UR5 reacher HAC {iqm['UR5 reacher', hac]} and CHAC eta 0.5 {iqm['UR5 reacher', chac]}",
-        f"Fetch reacher HAC {iqm['Fetch reacher', hac]} (the paper: at most 0.12; reproduced)",
+        f"Fetch reacher HAC {iqm['Fetch reacher', hac]} (the paper: at most 0.12; reproduced) and CHAC eta "
+        f"0.25 {iqm['Fetch reacher', 'CHAC eta 0.25']} at two seeds so far (the paper: about twice HAC's; "
+        "not reproduced so far)",
         f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable) and CHAC eta 0.25 {iqm[twin, 'CHAC eta 0.25']} "
         "(not decidable)",
@@ -776,10 +825,10 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         assert verdict in bullets, verdict
     # What is still to run: the table's CHAC rows with the paper's inputs that have no seeds yet.
     missing = re.findall(r"^\| ([^|]+) \| CHAC eta [\d.]+ \| none yet \|", results, flags=re.M)
-    assert sorted(m.strip() for m in missing) == sorted(["Fetch reacher", "Causal dependency"])
-    assert "CHAC with the paper's inputs on Fetch reacher and Causal dependency is still to run" in readme
+    assert sorted(m.strip() for m in missing) == ["Causal dependency"]
+    assert "CHAC with the paper's inputs on Causal dependency is still to run" in readme
     rows = [line.split("|") for line in results.splitlines()]
     seeds = [len(cells[3].split(",")) for cells in rows
              if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip())]
-    assert min(seeds) == 3 and max(seeds) == 5
-    assert "reproduced at 3 to 5 seeds per configuration and up to 2,000 episodes" in readme
+    assert max(seeds) == 5
+    assert f"reproduced at {min(seeds)} to 5 seeds per configuration and up to 2,000 episodes" in readme

@@ -38,8 +38,11 @@ def dump_stacks_on_sigusr1() -> None:
     """``kill -USR1 PID`` prints every thread's Python stack to stderr and the process goes on: how
     to see where a run or a sweep worker that seems stuck is (on POSIX; elsewhere nothing)."""
     sigusr1 = getattr(signal, "SIGUSR1", None)
-    if sigusr1 is not None and signal.getsignal(sigusr1) == signal.SIG_DFL:
-        faulthandler.register(sigusr1, all_threads=True, chain=False)
+    stderr = sys.__stderr__  # the process's own, whatever a caller has put in sys.stderr
+    if sigusr1 is None or stderr is None or signal.getsignal(sigusr1) != signal.SIG_DFL:
+        return
+    with contextlib.suppress(OSError, ValueError):  # a stderr without a file descriptor: no dump
+        faulthandler.register(sigusr1, file=stderr, all_threads=True, chain=False)
 
 
 def restore_handlers(previous: dict[int, Any]) -> None:
