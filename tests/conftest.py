@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable
 
 import numpy as np
@@ -139,3 +140,11 @@ def cyan_pixels(frame: np.ndarray) -> np.ndarray:
     """Pixels of level 0's cyan subgoal marker: green and blue strong and alike, red weak."""
     r, g, b = (frame[..., c].astype(np.float64) for c in range(3))
     return (g > 100) & (b > 100) & (2 * r < np.minimum(g, b)) & (np.abs(g - b) < 0.3 * np.maximum(g, b))
+
+
+def as_from_a_terminal() -> None:
+    """A ``preexec_fn`` for a child that stands for a command typed in a terminal: SIGHUP at its
+    default, as a terminal gives it, even where the tests themselves run under ``nohup`` (which
+    ignores SIGHUP, and the child would inherit that)."""
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)

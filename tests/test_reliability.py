@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import tiny_args
+from conftest import as_from_a_terminal, tiny_args
 
 import chac
 from chac import checkpoint, losses
@@ -45,6 +45,7 @@ def _training_past_its_first_checkpoint(run: Path, *args: str) -> subprocess.Pop
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=as_from_a_terminal,  # SIGHUP is one of the signals sent to it
     )
     deadline = time.time() + 120
     while not (run / "checkpoints" / "latest.pt").exists():  # epoch 1 finished: now mid-run
@@ -150,7 +151,7 @@ def test_a_closed_terminal_stops_the_run_like_sigterm(tmp_path, how):
         stdout=slave,
         stderr=slave,
         start_new_session=True,  # a session of its own, whose controlling terminal is the pty
-        preexec_fn=lambda: fcntl.ioctl(0, termios.TIOCSCTTY, 0),
+        preexec_fn=lambda: (as_from_a_terminal(), fcntl.ioctl(0, termios.TIOCSCTTY, 0)),
     )
     os.close(slave)
     os.set_blocking(master, False)

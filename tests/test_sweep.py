@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import tiny_args
+from conftest import as_from_a_terminal, tiny_args
 
 from chac.config import ConfigError
 from chac.sweep import parse_etas, parse_seeds
@@ -183,6 +183,7 @@ def _start_sweep(sweep_dir: Path, *extra: str) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a terminal gives a command
+        preexec_fn=as_from_a_terminal,
     )
 
 
@@ -209,9 +210,10 @@ def _communicate_or_dump_stacks(proc: subprocess.Popen, sweep_dir: Path, timeout
     try:
         return proc.communicate(timeout=timeout)[1]
     except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGUSR1)
-        time.sleep(3)
+        for pid in [proc.pid, *_spawned_workers(proc.pid)]:  # chac's processes, not the resource tracker
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGUSR1)
+            time.sleep(1)
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         err = proc.communicate()[1]
@@ -249,10 +251,12 @@ def test_one_signal_stops_the_sweep_and_leaves_no_process_behind(tmp_path, how):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_sigusr1_to_the_group_prints_every_workers_stack_and_the_sweep_goes_on(tmp_path):
+def test_sigusr1_to_the_sweep_prints_its_stack_then_each_workers_and_the_sweep_goes_on(tmp_path):
+    """kill -USR1 SWEEP_PID: the sweep's stacks, then each worker's, one after the other (not to the
+    group: SIGUSR1 would end multiprocessing's resource tracker, which has no handler for it)."""
     sweep_dir, proc = _sweep_with_two_runs_going(tmp_path)
-    os.killpg(proc.pid, signal.SIGUSR1)
-    time.sleep(2)
+    os.kill(proc.pid, signal.SIGUSR1)
+    time.sleep(3)
     assert proc.poll() is None
     os.killpg(proc.pid, signal.SIGINT)
     err = _communicate_or_dump_stacks(proc, sweep_dir, timeout=60)

@@ -34,15 +34,19 @@ def install_stop_handler(handler: Callable[[int, Any], None]) -> dict[int, Any]:
     return previous
 
 
-def dump_stacks_on_sigusr1() -> None:
+def dump_stacks_on_sigusr1(then: Callable[[], None] | None = None) -> None:
     """``kill -USR1 PID`` prints every thread's Python stack to stderr and the process goes on: how
-    to see where a run or a sweep worker that seems stuck is (on POSIX; elsewhere nothing)."""
+    to see where a run or a sweep that seems stuck is (on POSIX; elsewhere nothing). ``then`` (a
+    sweep: ask each worker for its stacks) runs after the dump, in the main thread."""
     sigusr1 = getattr(signal, "SIGUSR1", None)
     stderr = sys.__stderr__  # the process's own, whatever a caller has put in sys.stderr
-    if sigusr1 is None or stderr is None or signal.getsignal(sigusr1) != signal.SIG_DFL:
+    if sigusr1 is None or stderr is None:
         return
+    faulthandler.unregister(sigusr1)  # registered again below, over the Python-level handler
+    with contextlib.suppress(ValueError):  # signal.signal outside the main thread: the dump alone
+        signal.signal(sigusr1, signal.SIG_DFL if then is None else lambda signum, frame: then())
     with contextlib.suppress(OSError, ValueError):  # a stderr without a file descriptor: no dump
-        faulthandler.register(sigusr1, file=stderr, all_threads=True, chain=False)
+        faulthandler.register(sigusr1, file=stderr, all_threads=True, chain=then is not None)
 
 
 def restore_handlers(previous: dict[int, Any]) -> None:

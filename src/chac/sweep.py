@@ -332,7 +332,7 @@ def _watch_parent(parent: int, stop: Any) -> None:
     install_stop_handler(_mark_stopped)
     dump_stacks_on_sigusr1()  # a fresh interpreter: chac.cli.main's registration is not inherited
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # blocked by run_local while it spawned us
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SPAWN_BLOCKED)  # blocked by run_local while it spawned us
     if os.getppid() != parent:  # the parent died before the death signal was armed
         os._exit(1)
 
@@ -348,6 +348,10 @@ def _watch_parent(parent: int, stop: Any) -> None:
 
     threading.Thread(target=poll, name="chac-parent-watch", daemon=True).start()
 
+
+_SPAWN_BLOCKED = (*STOP_SIGNALS, *(getattr(signal, n) for n in ("SIGUSR1",) if hasattr(signal, n)))
+"""Blocked while the workers start, until their handlers are set: the stop signals, and SIGUSR1
+(the stacks), whose default action would end a worker that has no handler yet."""
 
 _HANGUP = tuple(sig for sig in STOP_SIGNALS if sig.name == "SIGHUP")
 """Blocked while the sweep starts helpers that are not chac's: a closed terminal sends SIGHUP to
@@ -389,14 +393,22 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
             future.cancel()  # only those not yet running can be cancelled: no queued run starts
         stop_workers()
 
+    def ask_workers_for_stacks() -> None:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            with contextlib.suppress(ProcessLookupError, OSError):
+                os.kill(proc.pid, signal.SIGUSR1)
+            time.sleep(0.3)  # one dump after the other on the stderr they share
+
     main_thread = threading.current_thread() is threading.main_thread()
     previous = install_stop_handler(request_stop) if main_thread else {}
+    if main_thread:
+        dump_stacks_on_sigusr1(then=ask_workers_for_stacks)  # kill -USR1 SWEEP_PID: every stack
     stopped = not_started = 0
     try:
         # The workers start with the stop signals blocked (they inherit the mask) until
         # _watch_parent has set their handlers: one dying of a signal while it starts would break
         # the pool, and with cancelled futures Python 3.11's pool then hangs (gh-107219).
-        with signals_blocked(STOP_SIGNALS):
+        with signals_blocked(_SPAWN_BLOCKED):
             for c in configs:
                 futures[pool.submit(run_one, c.to_dict())] = c
         pending = set(futures)
@@ -425,6 +437,8 @@ def run_local(configs: list[TrainConfig], workers: int) -> list[dict[str, Any]]:
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
         restore_handlers(previous)
+        if main_thread:
+            dump_stacks_on_sigusr1()  # the pool is gone: the sweep's own stacks only
     if stopping.is_set():
         not_started += sum(1 for f in futures if f.cancelled())
         sweep_dir = str(Path(configs[0].run_dir).parent) if configs else ""
