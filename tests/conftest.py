@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
+import subprocess
 from collections.abc import Callable
 
 import numpy as np
@@ -148,3 +151,27 @@ def as_from_a_terminal() -> None:
     ignores SIGHUP, and the child would inherit that)."""
     if hasattr(signal, "SIGHUP"):
         signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
+_GROUPS_STARTED: list[int] = []
+"""Process groups that the running test started with ``in_its_own_group``; killed when it ends."""
+
+
+def in_its_own_group(cmd: list[str], **kwargs) -> subprocess.Popen:
+    """``cmd`` in a process group of its own (as a terminal gives a command), its output piped as
+    text; the group is killed when the test ends (``_no_group_outlives_its_test``)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, **kwargs)
+    _GROUPS_STARTED.append(proc.pid)
+    return proc
+
+
+@pytest.fixture(autouse=True)
+def _no_group_outlives_its_test():
+    """A test that fails mid-sweep (a timeout, an assert) would leave the sweep's process group, and
+    with it a Ray cluster, running, which on a 2-core machine slows every later test: SIGKILL to
+    each group the test started, once it ends. A group that already ended leaves nothing to kill."""
+    yield
+    while _GROUPS_STARTED:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(_GROUPS_STARTED.pop(), signal.SIGKILL)

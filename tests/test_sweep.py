@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import as_from_a_terminal, tiny_args
+from conftest import as_from_a_terminal, in_its_own_group, tiny_args
 
 from chac.config import ConfigError
 from chac.sweep import parse_etas, parse_seeds
@@ -175,14 +175,33 @@ def _group_alive(pgid: int) -> list[int]:
     return alive
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_test_that_fails_mid_sweep_leaves_no_process_group_behind(tmp_path):
+    """conftest's ``in_its_own_group``: a failing test's group (a stand-in for a sweep and its Ray
+    cluster) is killed when the test ends, so it cannot slow the tests after it."""
+    (tmp_path / "conftest.py").write_text((Path(__file__).parent / "conftest.py").read_text())
+    (tmp_path / "test_inner.py").write_text(
+        "from pathlib import Path\n"
+        "from conftest import in_its_own_group\n"
+        "def test_fails_with_its_group_running():\n"
+        "    proc = in_its_own_group(['sh', '-c', 'sleep 300 & sleep 300'])\n"
+        "    Path('pgid').write_text(str(proc.pid))\n"
+        "    assert False\n"
+    )
+    inner = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
+                            "test_inner.py"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert inner.returncode == 1 and "1 failed" in inner.stdout, inner.stdout[-2000:]
+    pgid = int((tmp_path / "pgid").read_text())
+    deadline = time.time() + 10
+    while _group_alive(pgid) and time.time() < deadline:
+        time.sleep(0.1)
+    assert _group_alive(pgid) == []
+
+
 def _start_sweep(sweep_dir: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen(
+    return in_its_own_group(
         [sys.executable, "-m", "chac.cli", "sweep", "--sweep-dir", str(sweep_dir), "--workers", "2",
          "--eta", "1,0.5", "--seeds", "0-3", "--epochs", "30", *LONG, *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,  # its own process group, as a terminal gives a command
         preexec_fn=as_from_a_terminal,
     )
 
@@ -310,14 +329,10 @@ def test_a_sweep_under_nohup_outlives_its_terminal(tmp_path, backend):
     if backend == "ray":
         pytest.importorskip("ray")
     sweep_dir = tmp_path / "s"
-    proc = subprocess.Popen(
+    proc = in_its_own_group(
         [sys.executable, "-m", "chac.cli", "sweep", "--sweep-dir", str(sweep_dir), "--workers", "2",
          "--backend", backend, "--eta", "1,0.5", "--seeds", "0", "--epochs", "2",
          *tiny_args(train_episodes=8)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
         preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN),
     )
     _wait_for_runs(sweep_dir, proc, 2)
