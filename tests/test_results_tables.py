@@ -316,16 +316,22 @@ def test_the_fetch_collapse_paragraph_holds_in_the_committed_runs():
 
 
 def test_the_fetch_chac_statement_holds_in_the_committed_runs():
-    """docs/results/README.md, Fetch reacher CHAC eta 0.25 with raw inputs: finals, when level 0
-    learned and collapsed (against HAC's), seed 1's best epoch, the dead r_c, the core-hours."""
+    """docs/results/README.md, Fetch reacher CHAC eta 0.25 with raw inputs: finals and the difference
+    from HAC, when level 0 learned and collapsed (against HAC's), seed 1's best epoch, seed 2's
+    course, the dead r_c, the core-hours."""
     from chac.results import load_run
+    from chac.stats import difference_ci, iqm
 
     results = ROOT / "docs/results"
     doc = " ".join((results / "README.md").read_text().split())
     folder = results / "reproduction/fetch_reacher"
-    chac = {s: load_run(folder / f"chac-FetchReacher-v0__chac-eta0.25__{s}") for s in (0, 1)}
+    chac = {s: load_run(folder / f"chac-FetchReacher-v0__chac-eta0.25__{s}") for s in range(3)}
     hac = {s: load_run(folder / f"chac-FetchReacher-v0__hac__{s}") for s in range(3)}
     assert all(len(r.rows) == 20 and r.rows[-1]["test/success"] == 0.0 for r in chac.values())
+    chac_final, hac_final = ([r.rows[-1]["test/success"] for r in runs.values()] for runs in (chac, hac))
+    difference = [iqm(chac_final) - iqm(hac_final), *difference_ci(chac_final, hac_final)]
+    assert [f"{v:.2f}" for v in difference] == ["-0.03", "-0.08", "0.00"]
+    assert "the difference of the IQMs is -0.03 [-0.08, 0.00]" in doc
 
     def episodes_where(run, column, test):
         return [int(row["episodes"]) for row in run.rows if test(row[column])]
@@ -334,30 +340,40 @@ def test_the_fetch_chac_statement_holds_in_the_committed_runs():
         return round(v, 2) == 1
 
     full = {s: episodes_where(r, "level0/subgoal_success", reached_all) for s, r in chac.items()}
-    assert full == {0: [200, 500, 700], 1: [300, 400, 500, 900, 1100]}
+    assert full == {
+        0: [200, 500, 700], 1: [300, 400, 500, 900, 1100], 2: [200, 900, 1100, 1600, 1700, 1800, 1900]
+    }
     level0 = {s: r.column("level0/subgoal_success") for s, r in chac.items()}
     assert max(level0[0][13:]) < 0.005 < level0[0][12] and max(level0[1][14:]) < 0.005 < level0[1][13]
+    assert round(max(v for v in level0[2] if not reached_all(v)), 2) == 0.17
     loss = {s: r.column("level0/critic_loss") for s, r in chac.items()}
     before = loss[0][7:11] + loss[1][10:15]  # the four or five epochs before each collapse
     after = [x for s, first in ((0, 13), (1, 15)) for x in loss[s][first:]]
     assert min(before) > 0.2 and max(before) < 0.6 and min(after) > 2.25 and round(max(after), 1) == 3.3
+    assert min(loss[2][:19]) > 0.2 and max(loss[2][:19]) < 0.8 and round(loss[2][19], 1) == 1.4
     hac_collapse = {s: episodes_where(hac[s], "level0/critic_loss", lambda v: v > 2)[0] for s in (1, 2)}
     assert hac_collapse == {1: 600, 2: 500}
     assert chac[1].column("test/success")[12:14] == [1.0, 0.88]
-    assert max(chac[0].column("test/success")) == 0.04
+    assert max(chac[0].column("test/success")) == max(chac[2].column("test/success")) == 0.04
     assert max(max(r.column("test/success")) for r in hac.values()) == 0.6
     p90 = {lv: max(max(r.column(f"level{lv}/curiosity_p90")) for r in chac.values()) for lv in (0, 1)}
     assert round(p90[0], 3) == -0.998 and round(p90[1], 3) == -0.986
-    assert {round(r.rows[-1]["wall_time"] / 3600, 1) for r in chac.values()} == {1.6}
+    assert [round(chac[s].rows[-1]["wall_time"] / 3600, 1) for s in range(3)] == [1.6, 1.6, 1.9]
     for claim in (
+        "**CHAC eta 0.25 with raw inputs: not reproduced at three seeds (0.00 [0.00, 0.00]; the paper: "
+        "about twice HAC's).** All three seeds ended at 0.00 after 2,000 episodes, and no epoch of seeds 0 "
+        "and 2 passed 0.04",
         "seed 0 at 200, 500 and 700 episodes; seed 1 from 300 to 500, at 900 and at 1,100",
         "fell below 0.005 for good from 1,400 (seed 0) and 1,500 (seed 1) episodes",
         "rising from 0.3-0.6 in the epochs before to 2.3-3.3; HAC's collapsed at 500 and 600 episodes "
         "(seeds 2 and 1)",
         "top level reached 1.00 of its test goals at 1,300 episodes and 0.88 at 1,400",
         "seed 0's never passed 0.04",
+        "reached all of its test subgoals in seven epochs (200, 900, 1,100 and 1,600 to 1,900 episodes) and "
+        "at most 0.17 of them in the others, with its critic loss between 0.2 and 0.8 until the last epoch "
+        "(1.4)",
         "p90 of r_c at most -0.998 at level 0 and -0.986 at level 1",
-        "1.6 core-hours each",
+        "1.6, 1.6 and 1.9 core-hours",
     ):
         assert claim in doc, claim
 
@@ -802,8 +818,8 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"Ant four rooms HAC {iqm['Ant four rooms', hac]} and CHAC eta 0.5 {iqm['Ant four rooms', chac]}",
         f"UR5 reacher HAC {iqm['UR5 reacher', hac]} and CHAC eta 0.5 {iqm['UR5 reacher', chac]}",
         f"Fetch reacher HAC {iqm['Fetch reacher', hac]} (the paper: at most 0.12; reproduced) and CHAC eta "
-        f"0.25 {iqm['Fetch reacher', 'CHAC eta 0.25']} at two seeds so far (the paper: about twice HAC's; "
-        "not reproduced so far)",
+        f"0.25 {iqm['Fetch reacher', 'CHAC eta 0.25']} (the paper: about twice HAC's; not reproduced at "
+        "three seeds)",
         f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable) and CHAC eta 0.25 {iqm[twin, 'CHAC eta 0.25']} "
         "(not decidable)",
@@ -818,6 +834,7 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         "**Ant four rooms: HAC's number is reproduced at five seeds; CHAC eta 0.5 ends ahead of HAC",
         "**UR5 reacher: not decidable",
         "**Fetch reacher: HAC's number is reproduced",
+        "**CHAC eta 0.25 with raw inputs: not reproduced at three seeds",
         "**Causal dependency: HAC with raw inputs is not decidable",
         "**CoppeliaSim reacher's MuJoCo twin: HAC with raw inputs is unstable, with scaled inputs not; "
         "CHAC eta 0.25 with raw inputs is not decidable at three seeds",
