@@ -59,6 +59,28 @@ def test_a_sweep_does_not_wipe_a_run_whose_latest_checkpoint_was_deleted(tmp_pat
     assert (run / "checkpoints" / "best.pt").is_file()
 
 
+def _rows_without_time(run: Path) -> list[dict[str, str]]:
+    with open(run / "progress.csv") as f:
+        return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(f)]
+
+
+def test_a_ray_trial_in_a_reused_worker_trains_as_in_a_process_of_its_own(tmp_path):
+    """Ray reuses a finished trial's worker for the next one (``reuse_actors``): with one worker the
+    second run trains in the first's process, and both give the rows a local sweep gives."""
+    pytest.importorskip("ray")
+    grid = ("--eta", "1,0.5", "--seeds", "0", "--epochs", "2", "--workers", "1")
+    ray_out = sweep(tmp_path / "ray", *grid, "--backend", "ray")
+    assert ray_out.returncode == 0, ray_out.stderr[-2000:]
+    local_out = sweep(tmp_path / "local", *grid)
+    assert local_out.returncode == 0, local_out.stderr[-2000:]
+    names = ["chac-PointFourRooms-v0__chac-eta0.5__0", "chac-PointFourRooms-v0__hac__0"]
+    for name in names:
+        rows = _rows_without_time(tmp_path / "ray" / name)
+        assert len(rows) == 2 and rows == _rows_without_time(tmp_path / "local" / name), name
+    # The run lock holds the PID of the process that trained: one worker process for both.
+    assert len({(tmp_path / "ray" / name / ".lock").read_text() for name in names}) == 1
+
+
 def test_ray_that_cannot_start_is_one_line(monkeypatch):
     """Ray raises a bare Exception when its local node times out during start-up (seen under load)."""
     ray = pytest.importorskip("ray")

@@ -469,7 +469,8 @@ def run_ray(configs: list[TrainConfig], workers: int, address: str | None) -> li
     every trial polls; a running trial then checkpoints at its next episode boundary, a queued one
     returns without training, and :class:`SweepInterrupted` is raised once all have. Tune's own
     SIGINT handler, which would end the trials without a checkpoint, is switched off. The trials
-    are actors of this process: Ray ends them when it dies, however it dies.
+    are actors of this process: Ray ends them when it dies, however it dies. A queued trial runs in
+    a finished one's actor, so a stop's queued trials return in seconds.
     """
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # the classic reporter honours verbose=0
     os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"
@@ -553,6 +554,9 @@ def _fit_on_ray(
     tuner = tune.Tuner(
         tune.with_resources(tune.with_parameters(trainable, stop_flag=flag), {"cpu": 1}),
         param_space={"config": tune.grid_search([c.to_dict() for c in configs])},
+        # A queued trial runs in a finished one's worker: no new process importing torch per run,
+        # which after a stop signal made the queued trials' "not started" take most of a minute.
+        tune_config=tune.TuneConfig(reuse_actors=True),
         run_config=tune.RunConfig(name="ray", storage_path=str(sweep_dir / "ray_results"), verbose=0),
     )
     try:
