@@ -619,6 +619,9 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
         (["reproduction/ur5_reacher"], "UR5 (v1)"),
         (["reproduction/ant_reacher"], "Ant reacher"),
         (["curiosity/ant", "reproduction/ant_four_rooms"], "Ant four rooms"),  # the table's runs
+        (["reproduction/fetch_reacher"], "Fetch"),
+        (["reproduction/causal_dependency"], "Causal dependency"),
+        (["reproduction/arm_reacher"], "arm twin"),
     ],
 )
 def test_the_readmes_seconds_per_episode_are_the_committed_runs(folders, label):
@@ -626,20 +629,51 @@ def test_the_readmes_seconds_per_episode_are_the_committed_runs(folders, label):
     runs (with the `history` normaliser) that reached 2,000 episodes."""
     from chac.results import find_runs
 
-    per_episode = {1.0: [], 0.5: []}
+    per_episode: dict[str, list[float]] = {"HAC": [], "CHAC": []}
     for run in find_runs([ROOT / "docs/results" / folder for folder in folders]):
         if run.rows[-1]["episodes"] == 2000 and run.config.get("curiosity_norm", "history") == "history":
-            per_episode[float(run.config["eta"])].append(run.rows[-1]["wall_time"] / 2000)
+            method = "HAC" if float(run.config["eta"]) == 1 else "CHAC"
+            per_episode[method].append(run.rows[-1]["wall_time"] / 2000)
 
     def span(values: list[float]) -> str:
         low, high = f"{min(values):.1f}", f"{max(values):.1f}"
         return low if low == high else f"{low} to {high}"
 
-    claim = f"{label} HAC {span(per_episode[1.0])} s"
-    if per_episode[0.5]:
-        claim += f", CHAC {span(per_episode[0.5])} s"
+    claim = f"{label} HAC {span(per_episode['HAC'])} s"
+    if per_episode["CHAC"]:
+        claim += f", CHAC {span(per_episode['CHAC'])} s"
     readme = " ".join((ROOT / "README.md").read_text().split())
-    assert f"{claim};" in readme
+    assert f"{claim};" in readme or f"{claim})" in readme, claim
+
+
+def test_the_readmes_ratio_of_real_to_benchmarked_episode_time_is_the_committed_runs():
+    """README, "Reproducing the paper": the reproduction's runs of 2,000 episodes took "0.8 to 2.5
+    times" the table's benchmarked seconds per episode (HAC's for eta 1, CHAC's otherwise)."""
+    from chac.results import find_runs
+
+    readme = (ROOT / "README.md").read_text()
+    benchmarked = {}
+    table = readme.split("| task | command | s per episode, HAC / CHAC |")[1].split("\n\n")[0]
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 4 and re.fullmatch(r"[\d.]+ / [\d.]+", cells[2]):
+            benchmarked[cells[0]] = [float(v) for v in cells[2].split(" / ")]
+    folders = {
+        "Ant reacher": ["reproduction/ant_reacher"],
+        "Ant four rooms": ["curiosity/ant", "reproduction/ant_four_rooms"],
+        "Fetch reacher": ["reproduction/fetch_reacher"],
+        "UR5 reacher": ["reproduction/ur5_reacher"],
+        "Causal dependency": ["reproduction/causal_dependency"],
+        "its MuJoCo twin": ["reproduction/arm_reacher"],
+    }
+    assert sorted(benchmarked) == sorted(folders)
+    ratios = []
+    for task, task_folders in folders.items():
+        for run in find_runs([ROOT / "docs/results" / folder for folder in task_folders]):
+            if run.rows[-1]["episodes"] == 2000 and run.config.get("curiosity_norm", "history") == "history":
+                per_episode = benchmarked[task][0 if float(run.config["eta"]) == 1 else 1]
+                ratios.append(run.rows[-1]["wall_time"] / 2000 / per_episode)
+    assert f"took {min(ratios):.1f} to {max(ratios):.1f} times these figures" in " ".join(readme.split())
 
 
 def _mean_test_success(rows: dict[str, str]) -> dict[str, float]:
