@@ -236,6 +236,38 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert "with scaled inputs at 0.88, 0.68 and 1.00" in readme
 
 
+def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, Causal dependency: CHAC eta 0.75 with scaled inputs, seed by seed."""
+    from chac.results import load_run
+
+    results = ROOT / "docs/results"
+    doc = " ".join((results / "README.md").read_text().split())
+    folder = results / "input_norm/causal_dependency"
+    chac = _curves(folder, eta=0.75)
+    assert sorted(chac) == [0]
+    curve = dict(chac[0])
+    assert len(curve) == 20 and curve[2000] == 0.84 and _curves(folder)[0][-1] == (2000, 0.88)
+    assert curve[500] == 0.24 and next(ep for ep, s in chac[0] if s >= 0.5) == 600 and curve[600] == 0.56
+    assert curve[800] == 0.76 and (min(v for e, v in curve.items() if e >= 800), max(curve.values())) == (
+        0.72, 0.88)
+    run = load_run(folder / "chac-CausalDependency-v0__chac-eta0.75-inputsbounds__0")
+    assert round(min(run.column("level0/subgoal_success")), 2) == 0.84
+    assert round(min(run.column("level1/subgoal_success")), 2) == 0.99
+    p90 = max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(3))
+    assert round(p90, 4) == -0.9996
+    assert round(run.rows[-1]["wall_time"] / 3600, 1) == 3.2
+    for claim in (
+        "**CHAC eta 0.75 with scaled inputs, seed 0 (one seed so far), ended at 0.84**, against HAC's 0.88 "
+        "on the same seed",
+        "It was at 0.24 at 500 episodes, first reached 0.5 at 600 (0.56; HAC's seed 0: 0.52 at 500) and "
+        "0.76 at 800, then stayed between 0.72 and 0.88",
+        "level 0 reached 0.84 to 1.00 of its test subgoals and its level 1 0.99 to 1.00 in every epoch",
+        "(per-epoch p90 of r_c at most -0.9996)",
+        "3.2 core-hours",
+    ):
+        assert claim in doc, claim
+
+
 def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     """docs/results/README.md, the arm twin: CHAC eta 0.25 with raw inputs, seed by seed."""
     from chac.results import find_runs, load_run
@@ -879,7 +911,12 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
     assert sorted(m.strip() for m in missing) == ["Causal dependency"]
     assert "CHAC with the paper's inputs on Causal dependency is still to run" in readme
     rows = [line.split("|") for line in results.splitlines()]
-    seeds = [len(cells[3].split(",")) for cells in rows
-             if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip())]
-    assert max(seeds) == 5
-    assert f"reproduced at {min(seeds)} to 5 seeds per configuration and up to 2,000 episodes" in readme
+    seeds = {True: [], False: []}  # by whether the row is chac's input-scaled configuration
+    for cells in rows:
+        if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip()):
+            seeds["inputs scaled" in cells[2]].append(len(cells[3].split(",")))
+    assert max(seeds[False]) == 5
+    assert (
+        f"reproduced at {min(seeds[False])} to 5 seeds per configuration of the paper's (chac's input-scaled "
+        f"rows: {min(seeds[True])} to {max(seeds[True])}) and up to 2,000 episodes"
+    ) in readme
