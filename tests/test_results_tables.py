@@ -645,27 +645,37 @@ def test_the_ur5_chac_statements_hold_in_the_committed_runs():
     assert round(max(swings.values()), 2) == 0.68 and max(swings, key=swings.get).endswith("hac__1")
 
 
-@pytest.mark.parametrize(
-    ("folders", "label"),
-    [
-        (["reproduction/ur5_reacher"], "UR5 (v1)"),
-        (["reproduction/ant_reacher"], "Ant reacher"),
-        (["curiosity/ant", "reproduction/ant_four_rooms"], "Ant four rooms"),  # the table's runs
-        (["reproduction/fetch_reacher"], "Fetch"),
-        (["reproduction/causal_dependency"], "Causal dependency"),
-        (["reproduction/arm_reacher"], "arm twin"),
-    ],
-)
-def test_the_readmes_seconds_per_episode_are_the_committed_runs(folders, label):
-    """README, "Reproducing the paper": the wall time per training episode of a task's reproduction
-    runs (with the `history` normaliser) that reached 2,000 episodes."""
+# Each task's 2,000-episode reproduction runs: its label in the README's seconds-per-episode
+# sentence, its row in the README's command table, and the committed folders of its runs (for Ant
+# four rooms, those of the results table).
+REPRODUCTION_TIMING = [
+    ("UR5 (v1)", "UR5 reacher", ["reproduction/ur5_reacher"]),
+    ("Ant reacher", "Ant reacher", ["reproduction/ant_reacher"]),
+    ("Ant four rooms", "Ant four rooms", ["curiosity/ant", "reproduction/ant_four_rooms"]),
+    ("Fetch", "Fetch reacher", ["reproduction/fetch_reacher"]),
+    ("Causal dependency", "Causal dependency", ["reproduction/causal_dependency"]),
+    ("arm twin", "its MuJoCo twin", ["reproduction/arm_reacher"]),
+]
+
+
+def _timed_runs(folders: list[str]):
+    """A task's reproduction runs that reached 2,000 episodes with the `history` normaliser."""
     from chac.results import find_runs
 
+    return [
+        run for run in find_runs([ROOT / "docs/results" / folder for folder in folders])
+        if run.rows[-1]["episodes"] == 2000 and run.config.get("curiosity_norm", "history") == "history"
+    ]
+
+
+@pytest.mark.parametrize(("label", "folders"), [(label, dirs) for label, _, dirs in REPRODUCTION_TIMING])
+def test_the_readmes_seconds_per_episode_are_the_committed_runs(label, folders):
+    """README, "Reproducing the paper": the wall time per training episode of a task's reproduction
+    runs (with the `history` normaliser) that reached 2,000 episodes."""
     per_episode: dict[str, list[float]] = {"HAC": [], "CHAC": []}
-    for run in find_runs([ROOT / "docs/results" / folder for folder in folders]):
-        if run.rows[-1]["episodes"] == 2000 and run.config.get("curiosity_norm", "history") == "history":
-            method = "HAC" if float(run.config["eta"]) == 1 else "CHAC"
-            per_episode[method].append(run.rows[-1]["wall_time"] / 2000)
+    for run in _timed_runs(folders):
+        method = "HAC" if float(run.config["eta"]) == 1 else "CHAC"
+        per_episode[method].append(run.rows[-1]["wall_time"] / 2000)
 
     def span(values: list[float]) -> str:
         low, high = f"{min(values):.1f}", f"{max(values):.1f}"
@@ -681,8 +691,6 @@ def test_the_readmes_seconds_per_episode_are_the_committed_runs(folders, label):
 def test_the_readmes_ratio_of_real_to_benchmarked_episode_time_is_the_committed_runs():
     """README, "Reproducing the paper": the reproduction's runs of 2,000 episodes took "0.8 to 2.5
     times" the table's benchmarked seconds per episode (HAC's for eta 1, CHAC's otherwise)."""
-    from chac.results import find_runs
-
     readme = (ROOT / "README.md").read_text()
     benchmarked = {}
     table = readme.split("| task | command | s per episode, HAC / CHAC |")[1].split("\n\n")[0]
@@ -690,21 +698,12 @@ def test_the_readmes_ratio_of_real_to_benchmarked_episode_time_is_the_committed_
         cells = [c.strip() for c in line.strip("|").split("|")]
         if len(cells) == 4 and re.fullmatch(r"[\d.]+ / [\d.]+", cells[2]):
             benchmarked[cells[0]] = [float(v) for v in cells[2].split(" / ")]
-    folders = {
-        "Ant reacher": ["reproduction/ant_reacher"],
-        "Ant four rooms": ["curiosity/ant", "reproduction/ant_four_rooms"],
-        "Fetch reacher": ["reproduction/fetch_reacher"],
-        "UR5 reacher": ["reproduction/ur5_reacher"],
-        "Causal dependency": ["reproduction/causal_dependency"],
-        "its MuJoCo twin": ["reproduction/arm_reacher"],
-    }
-    assert sorted(benchmarked) == sorted(folders)
+    assert sorted(benchmarked) == sorted(task for _, task, _ in REPRODUCTION_TIMING)
     ratios = []
-    for task, task_folders in folders.items():
-        for run in find_runs([ROOT / "docs/results" / folder for folder in task_folders]):
-            if run.rows[-1]["episodes"] == 2000 and run.config.get("curiosity_norm", "history") == "history":
-                per_episode = benchmarked[task][0 if float(run.config["eta"]) == 1 else 1]
-                ratios.append(run.rows[-1]["wall_time"] / 2000 / per_episode)
+    for _, task, folders in REPRODUCTION_TIMING:
+        for run in _timed_runs(folders):
+            per_episode = benchmarked[task][0 if float(run.config["eta"]) == 1 else 1]
+            ratios.append(run.rows[-1]["wall_time"] / 2000 / per_episode)
     assert f"took {min(ratios):.1f} to {max(ratios):.1f} times these figures" in " ".join(readme.split())
 
 

@@ -41,9 +41,13 @@ def sweep(sweep_dir: Path, *args: str) -> subprocess.CompletedProcess:
     )
 
 
-def epochs_of(run: Path) -> list[str]:
+def progress_rows(run: Path) -> list[dict[str, str]]:
     with open(run / "progress.csv") as f:
-        return [row["epoch"] for row in csv.DictReader(f)]
+        return list(csv.DictReader(f))
+
+
+def epochs_of(run: Path) -> list[str]:
+    return [row["epoch"] for row in progress_rows(run)]
 
 
 def test_a_sweep_does_not_wipe_a_run_whose_latest_checkpoint_was_deleted(tmp_path):
@@ -60,8 +64,7 @@ def test_a_sweep_does_not_wipe_a_run_whose_latest_checkpoint_was_deleted(tmp_pat
 
 
 def _rows_without_time(run: Path) -> list[dict[str, str]]:
-    with open(run / "progress.csv") as f:
-        return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(f)]
+    return [{k: v for k, v in row.items() if k != "wall_time"} for row in progress_rows(run)]
 
 
 def test_a_ray_trial_in_a_reused_worker_trains_as_in_a_process_of_its_own(tmp_path):
@@ -246,15 +249,14 @@ def _wait_for_runs(sweep_dir: Path, proc: subprocess.Popen, n: int) -> None:
 
 def _communicate_or_dump_stacks(proc: subprocess.Popen, sweep_dir: Path, timeout: float) -> str:
     """The sweep's stderr once it exits; if it has not within ``timeout``, every process of its
-    group prints its threads' stacks (chac's SIGUSR1) and the test fails with them, to show where
-    it hung (seen once in about ten runs, cause unknown)."""
+    group prints its threads' stacks (chac's SIGUSR1 to the sweep, which passes it on to each worker)
+    and the test fails with them, to show where it hung (seen once in about ten runs, cause unknown)."""
     try:
         return proc.communicate(timeout=timeout)[1]
     except subprocess.TimeoutExpired:
-        for pid in [proc.pid, *_spawned_workers(proc.pid)]:  # chac's processes, not the resource tracker
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGUSR1)
-            time.sleep(1)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(proc.pid, signal.SIGUSR1)
+        time.sleep(2)
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         err = proc.communicate()[1]
