@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -46,6 +47,33 @@ def test_train_writes_config_and_progress(tmp_path, capsys):
         "train/success",
     ):
         assert col in row and row[col] != ""
+    # The subgoal success is a fraction of the subgoals given, a whole number.
+    given = int(row["level0/subgoals_given"])
+    assert given >= 1 and float(row["level0/subgoal_success"]) * given == pytest.approx(
+        round(float(row["level0/subgoal_success"]) * given)
+    )
+
+
+def test_an_epochs_subgoal_success_is_of_the_subgoals_given_in_its_test_episodes():
+    from chac.hierarchy import EpisodeResult
+    from chac.metrics import EpochStats, epoch_row, format_row, metric_columns
+
+    stats = EpochStats()
+    stats.add_tests(
+        [EpisodeResult(True, 30, goals_given=[3, 2, 1], goals_reached=[2, 1, 1]),
+         EpisodeResult(False, 90, goals_given=[5, 3, 1], goals_reached=[1, 0, 0])],
+        levels=3,
+    )
+    row = epoch_row(1, 10, 500, 2.0, 3, stats)
+    assert list(row) == metric_columns(3)
+    assert (row["level0/subgoals_given"], row["level0/subgoal_success"]) == (8, 3 / 8)
+    assert (row["level1/subgoals_given"], row["level1/subgoal_success"]) == (5, 1 / 5)
+    assert "level2/subgoals_given" not in row  # the top level's goal is the episode's: test/success
+    assert isinstance(row["level0/subgoals_given"], int) and row["test/success"] == 0.5
+    assert "L0 sg 0.38 of 8 Q" in format_row(row, 3) and "L1 sg 0.20 of 5 Q" in format_row(row, 3)
+    # An epoch without test episodes: no subgoals given, no fraction.
+    empty = epoch_row(1, 10, 500, 2.0, 3, EpochStats())
+    assert empty["level0/subgoals_given"] == 0 and math.isnan(empty["level0/subgoal_success"])
 
 
 def test_saved_config_can_be_given_back(tmp_path):

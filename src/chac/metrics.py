@@ -1,7 +1,8 @@
 """The metrics of an epoch: its row's columns and arithmetic, progress.csv and TensorBoard, the console line.
 
 A row holds the counters (epoch, episodes, env steps, wall time), train and test success, and per
-level the subgoal success of the test episodes and the means of the update rounds' statistics
+level below the top the subgoal success of the test episodes with the number of subgoals it is of,
+and per level the means of the update rounds' statistics
 (:data:`UPDATE_METRICS`) with the spread of the curiosity reward (:data:`CURIOSITY_SPREAD`).
 """
 
@@ -38,7 +39,7 @@ def metric_columns(levels: int) -> list[str]:
     cols = ["epoch", "episodes", "env_steps", "wall_time", "train/success", "test/success"]
     for i in range(levels):
         if i < levels - 1:
-            cols.append(f"level{i}/subgoal_success")
+            cols += [f"level{i}/subgoal_success", f"level{i}/subgoals_given"]
         cols += [f"level{i}/{m}" for m in UPDATE_METRICS + CURIOSITY_SPREAD]
     return cols
 
@@ -119,6 +120,8 @@ def epoch_row(
             given = stats.test_given[i] if stats.test_given is not None else 0
             reached = stats.test_reached[i] if stats.test_reached is not None else 0
             row[f"level{i}/subgoal_success"] = reached / given if given else float("nan")
+            # How many subgoals that fraction is of: a few make it jump between 0 and 1.
+            row[f"level{i}/subgoals_given"] = given
         level_updates = [u[i] for u in stats.updates if u[i]]
         for m in UPDATE_METRICS:
             values = [u[m] for u in level_updates if m in u]
@@ -130,7 +133,10 @@ def epoch_row(
                 row[f"level{i}/{m}"] = _mean(values)
         row.update(curiosity_spread(i, level_updates))
     # Plain Python numbers: checkpoints are read with weights_only, which refuses numpy scalars.
-    return {k: (int(v) if k in ("epoch", "episodes", "env_steps") else float(v)) for k, v in row.items()}
+    counts = ("epoch", "episodes", "env_steps")
+    return {
+        k: (int(v) if k in counts or k.endswith("/subgoals_given") else float(v)) for k, v in row.items()
+    }
 
 
 def early_stop(history: list[dict[str, float]], config: TrainConfig) -> bool:
@@ -217,7 +223,8 @@ def format_row(row: dict[str, float], levels: int) -> str:
     for i in range(levels):
         level = [f"L{i}"]
         if i < levels - 1:
-            level.append(f"sg {fmt(row[f'level{i}/subgoal_success'], '.2f')}")
+            given = int(row[f"level{i}/subgoals_given"])
+            level.append(f"sg {fmt(row[f'level{i}/subgoal_success'], '.2f')} of {given}")
         level.append(f"Q {fmt(row[f'level{i}/q_mean'], '.2f')}")
         if not math.isnan(row[f"level{i}/curiosity_mean"]):
             # The mean and, so that a dead signal shows, the 10th to 90th percentile of r_c.
