@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -25,6 +26,7 @@ def test_train_writes_config_and_progress(tmp_path, capsys):
     assert main(["train", "--run-dir", str(run), "--seed", "3", *TINY]) == 0
     out = capsys.readouterr().out
     assert "epoch   1" in out and "test" in out and "run directory" in out
+    assert re.search(r"L0 sg (\d\.\d\d|-) of \d+ Q", out), out
     saved = tomllib.loads((run / "config.toml").read_text())
     assert saved["train"]["seed"] == 3 and saved["train"]["epochs"] == 1
     assert saved["train"]["time_scales"] == [10, 10]  # the point task's preset
@@ -71,6 +73,8 @@ def test_an_epochs_subgoal_success_is_of_the_subgoals_given_in_its_test_episodes
     assert "level2/subgoals_given" not in row  # the top level's goal is the episode's: test/success
     assert isinstance(row["level0/subgoals_given"], int) and row["test/success"] == 0.5
     assert "L0 sg 0.38 of 8 Q" in format_row(row, 3) and "L1 sg 0.20 of 5 Q" in format_row(row, 3)
+    older = {k: v for k, v in row.items() if not k.endswith("/subgoals_given")}  # a row of an older run
+    assert "L0 sg 0.38 of - Q" in format_row(older, 3)
     # An epoch without test episodes: no subgoals given, no fraction.
     empty = epoch_row(1, 10, 500, 2.0, 3, EpochStats())
     assert empty["level0/subgoals_given"] == 0 and math.isnan(empty["level0/subgoal_success"])

@@ -248,15 +248,16 @@ def _wait_for_runs(sweep_dir: Path, proc: subprocess.Popen, n: int) -> None:
 
 
 def _communicate_or_dump_stacks(proc: subprocess.Popen, sweep_dir: Path, timeout: float) -> str:
-    """The sweep's stderr once it exits; if it has not within ``timeout``, every process of its
-    group prints its threads' stacks (chac's SIGUSR1 to the sweep, which passes it on to each worker)
-    and the test fails with them, to show where it hung (seen once in about ten runs, cause unknown)."""
+    """The sweep's stderr once it exits; if it has not within ``timeout``, the sweep and each of its
+    workers print their threads' stacks (chac's SIGUSR1 to the sweep, which passes it on to the
+    workers) and the test fails with them, to show where it hung (seen once in about ten runs,
+    cause unknown)."""
     try:
         return proc.communicate(timeout=timeout)[1]
     except subprocess.TimeoutExpired:
         with contextlib.suppress(ProcessLookupError):
             os.kill(proc.pid, signal.SIGUSR1)
-        time.sleep(2)
+        time.sleep(3)  # the sweep signals its workers 0.3 s apart, on a loaded machine
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         err = proc.communicate()[1]

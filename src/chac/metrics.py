@@ -223,8 +223,8 @@ def format_row(row: dict[str, float], levels: int) -> str:
     for i in range(levels):
         level = [f"L{i}"]
         if i < levels - 1:
-            given = int(row[f"level{i}/subgoals_given"])
-            level.append(f"sg {fmt(row[f'level{i}/subgoal_success'], '.2f')} of {given}")
+            given = row.get(f"level{i}/subgoals_given", math.nan)  # absent from older runs' rows
+            level.append(f"sg {fmt(row[f'level{i}/subgoal_success'], '.2f')} of {fmt(given, '.0f')}")
         level.append(f"Q {fmt(row[f'level{i}/q_mean'], '.2f')}")
         if not math.isnan(row[f"level{i}/curiosity_mean"]):
             # The mean and, so that a dead signal shows, the 10th to 90th percentile of r_c.
