@@ -268,6 +268,43 @@ def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
         assert claim in doc, claim
 
 
+def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, Causal dependency: CHAC eta 0.75 with the paper's raw inputs."""
+    from chac.results import load_run
+
+    results = ROOT / "docs/results"
+    doc = " ".join((results / "README.md").read_text().split())
+    folder = results / "reproduction/causal_dependency"
+    chac = _curves(folder, eta=0.75)
+    assert sorted(chac) == [0]
+    curve = dict(chac[0])
+    assert len(curve) == 20 and curve[100] == 0.08 and all(curve[e] == 0.0 for e in range(200, 2001, 100))
+    run = load_run(folder / "chac-CausalDependency-v0__chac-eta0.75__0")
+    train = dict(zip(run.column("episodes"), run.column("train/success"), strict=True))
+    assert all(train[e] == 0.0 for e in range(1100, 2001, 100)) and train[1000] > 0
+    level0 = run.column("level0/subgoal_success")
+    early = level0[:9]  # up to 900 episodes
+    assert sum(v >= 0.995 for v in early) == 5 and sum(round(v, 3) == 0.001 for v in early) == 2
+    assert round(max(level0[9:]), 3) == 0.004 and min(early[i] for i in (2, 4)) < 0.01
+    hac2 = load_run(folder / "chac-CausalDependency-v0__hac__2").column("level0/subgoal_success")
+    assert max(hac2[7:]) < 0.01 and max(hac2[6:]) >= 0.01  # HAC seed 2: for good from 800
+    loss = [round(v, 2) for v in run.column("level0/critic_loss")[11:]]
+    assert (min(loss), max(loss)) == (0.56, 0.58)
+    p90 = max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(3))
+    assert round(p90, 4) == -0.9993
+    assert round(run.rows[-1]["wall_time"] / 3600, 1) == 4.1
+    for claim in (
+        "**CHAC eta 0.75 with the paper's raw inputs, seed 0 (one seed so far), ended at 0.00**: its test "
+        "success was 0.08 at 100 episodes and 0.00 in each of the 19 epochs after it, and its train success "
+        "0.00 from 1,100 episodes on",
+        "(1.00 in five epochs, 0.001 in two) and collapsed for good from 1,000 (at most 0.004 from then on), "
+        "as HAC's seed 2 did from 800",
+        "level-0 critic loss then stayed at 0.56 to 0.58 from 1,200 episodes on",
+        "(per-epoch p90 of r_c at most -0.9993). 4.1 core-hours",
+    ):
+        assert claim in doc, claim
+
+
 def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     """docs/results/README.md, the arm twin: CHAC eta 0.25 with raw inputs, seed by seed."""
     from chac.results import find_runs, load_run
@@ -885,7 +922,9 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"Fetch reacher HAC {iqm['Fetch reacher', hac]} (the paper: at most 0.12; reproduced) and CHAC eta "
         f"0.25 {iqm['Fetch reacher', 'CHAC eta 0.25']} (the paper: about twice HAC's; not reproduced at "
         "three seeds)",
-        f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable)",
+        f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable) and "
+        f"CHAC eta 0.75 {iqm['Causal dependency', 'CHAC eta 0.75']} at one seed (the paper: 0.3-0.4; not "
+        "decidable)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable) and CHAC eta 0.25 {iqm[twin, 'CHAC eta 0.25']} "
         "(not decidable)",
         "(the paper: about 0.9 both; reproduced)",
@@ -905,16 +944,23 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         "CHAC eta 0.25 with raw inputs is not decidable at three seeds",
     ):
         assert verdict in bullets, verdict
-    # What is still to run: the table's CHAC rows with the paper's inputs that have no seeds yet.
-    missing = re.findall(r"^\| ([^|]+) \| CHAC eta [\d.]+ \| none yet \|", results, flags=re.M)
-    assert sorted(m.strip() for m in missing) == ["Causal dependency"]
-    assert "CHAC with the paper's inputs on Causal dependency is still to run" in readme
+    # What is still to run: every configuration of the paper's has a seed; Causal dependency's CHAC
+    # has one of its three.
+    assert not re.findall(r"^\| [^|]+ \| [^|]+ \| none yet \|", results, flags=re.M)
+    assert "Two more seeds of Causal dependency's CHAC with the paper's inputs are still to run" in readme
     rows = [line.split("|") for line in results.splitlines()]
     seeds = {True: [], False: []}  # by whether the row is chac's input-scaled configuration
     for cells in rows:
         if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip()):
             seeds["inputs scaled" in cells[2]].append(len(cells[3].split(",")))
     assert max(seeds[False]) == 5
+    paper_rows = {c[1].strip() + " / " + c[2].strip(): len(c[3].split(",")) for c in rows
+                  if len(c) == 10 and re.fullmatch(r"[\d, ]+", c[3].strip()) and "inputs scaled" not in c[2]}
+    assert sorted(n for n in paper_rows.values() if n < 3) == [1]
+    assert paper_rows["Causal dependency / CHAC eta 0.75"] == 1
+    assert (
+        "(every paper's configuration has 3 to 5 seeds but Causal dependency's CHAC, which has 1 so far)"
+    ) in readme
     assert (
         f"reproduced at {min(seeds[False])} to 5 seeds per configuration of the paper's (chac's input-scaled "
         f"rows: {min(seeds[True])} to {max(seeds[True])}) and up to 2,000 episodes"
