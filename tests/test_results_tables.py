@@ -236,21 +236,28 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert "with scaled inputs at 0.88, 0.68 and 1.00" in readme
 
 
-def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
-    """docs/results/README.md, Causal dependency: CHAC eta 0.75 with scaled inputs, seed by seed."""
-    from chac.results import load_run
+def _causal_chac_runs(group: str):
+    """The results README (whitespace folded), the task's folder in ``group`` and its committed
+    Causal dependency CHAC eta 0.75 runs by seed."""
+    from chac.results import find_runs
 
     results = ROOT / "docs/results"
-    doc = " ".join((results / "README.md").read_text().split())
-    folder = results / "input_norm/causal_dependency"
-    chac = _curves(folder, eta=0.75)
-    assert sorted(chac) == [0]
-    curve = dict(chac[0])
+    folder = results / group / "causal_dependency"
+    runs = {int(r.config["seed"]): r for r in find_runs([folder]) if float(r.config["eta"]) == 0.75}
+    return " ".join((results / "README.md").read_text().split()), folder, runs
+
+
+def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, Causal dependency: CHAC eta 0.75 with scaled inputs, seed by seed."""
+    doc, folder, runs = _causal_chac_runs("input_norm")
+    assert sorted(runs) == [0]
+    run = runs[0]
+    curve = _success_by_episode(run)
     assert len(curve) == 20 and curve[2000] == 0.84 and _curves(folder)[0][-1] == (2000, 0.88)
-    assert curve[500] == 0.24 and next(ep for ep, s in chac[0] if s >= 0.5) == 600 and curve[600] == 0.56
+    assert curve[500] == 0.24 and curve[600] == 0.56
+    assert next(ep for ep, s in curve.items() if s >= 0.5) == 600
     assert curve[800] == 0.76 and (min(v for e, v in curve.items() if e >= 800), max(curve.values())) == (
         0.72, 0.88)
-    run = load_run(folder / "chac-CausalDependency-v0__chac-eta0.75-inputsbounds__0")
     assert round(min(run.column("level0/subgoal_success")), 2) == 0.84
     assert round(min(run.column("level1/subgoal_success")), 2) == 0.99
     p90 = max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(3))
@@ -272,14 +279,11 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
     """docs/results/README.md, Causal dependency: CHAC eta 0.75 with the paper's raw inputs."""
     from chac.results import load_run
 
-    results = ROOT / "docs/results"
-    doc = " ".join((results / "README.md").read_text().split())
-    folder = results / "reproduction/causal_dependency"
-    chac = _curves(folder, eta=0.75)
-    assert sorted(chac) == [0]
-    curve = dict(chac[0])
+    doc, folder, runs = _causal_chac_runs("reproduction")
+    assert sorted(runs) == [0]
+    run = runs[0]
+    curve = _success_by_episode(run)
     assert len(curve) == 20 and curve[100] == 0.08 and all(curve[e] == 0.0 for e in range(200, 2001, 100))
-    run = load_run(folder / "chac-CausalDependency-v0__chac-eta0.75__0")
     train = dict(zip(run.column("episodes"), run.column("train/success"), strict=True))
     assert all(train[e] == 0.0 for e in range(1100, 2001, 100)) and train[1000] > 0
     level0 = run.column("level0/subgoal_success")
