@@ -250,27 +250,39 @@ def _causal_chac_runs(group: str):
 def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
     """docs/results/README.md, Causal dependency: CHAC eta 0.75 with scaled inputs, seed by seed."""
     doc, folder, runs = _causal_chac_runs("input_norm")
-    assert sorted(runs) == [0]
-    run = runs[0]
-    curve = _success_by_episode(run)
-    assert len(curve) == 20 and curve[2000] == 0.84 and _curves(folder)[0][-1] == (2000, 0.88)
+    assert sorted(runs) == [0, 1]
+    hac = {seed: dict(c) for seed, c in _curves(folder).items()}
+    assert [hac[seed][2000] for seed in (0, 1)] == [0.88, 0.68]
+    curve = _success_by_episode(runs[0])
+    assert len(curve) == 20 and curve[2000] == 0.84
     assert curve[500] == 0.24 and curve[600] == 0.56
     assert next(ep for ep, s in curve.items() if s >= 0.5) == 600
     assert curve[800] == 0.76 and (min(v for e, v in curve.items() if e >= 800), max(curve.values())) == (
         0.72, 0.88)
-    assert round(min(run.column("level0/subgoal_success")), 2) == 0.84
-    assert round(min(run.column("level1/subgoal_success")), 2) == 0.99
-    p90 = max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(3))
-    assert round(p90, 4) == -0.9996
-    assert round(run.rows[-1]["wall_time"] / 3600, 1) == 3.2
+    curve1 = _success_by_episode(runs[1])
+    assert len(curve1) == 20 and curve1[2000] == 0.88 and all(curve1[e] == 0 for e in (100, 200, 300, 400))
+    assert next(ep for ep, s in curve1.items() if s >= 0.5) == 900 and curve1[900] == 0.72
+    assert next(ep for ep, s in hac[1].items() if s >= 0.5) == 600
+    late = [v for e, v in curve1.items() if e >= 900]
+    assert (min(late), max(late)) == (0.64, 0.88)
+    def lowest(run, level: int, digits: int) -> float:
+        return round(min(run.column(f"level{level}/subgoal_success")), digits)
+
+    assert (lowest(runs[0], 0, 2), lowest(runs[0], 1, 2)) == (0.84, 0.99)
+    assert (lowest(runs[1], 0, 2), lowest(runs[1], 1, 3)) == (0.97, 0.997)
+    p90 = [max(max(r.column(f"level{lv}/curiosity_p90")) for lv in range(3)) for r in runs.values()]
+    assert [round(v, 4) for v in p90] == [-0.9996, -0.9991]
+    assert [round(r.rows[-1]["wall_time"] / 3600, 1) for r in runs.values()] == [3.2, 2.7]
     for claim in (
-        "**CHAC eta 0.75 with scaled inputs, seed 0 (one seed so far), ended at 0.84**, against HAC's 0.88 "
-        "on the same seed",
-        "It was at 0.24 at 500 episodes, first reached 0.5 at 600 (0.56; HAC's seed 0: 0.52 at 500) and "
+        "**CHAC eta 0.75 with scaled inputs, seeds 0 and 1 (two so far), ended at 0.84 and 0.88**, against "
+        "HAC's 0.88 and 0.68 on the same seeds",
+        "Seed 0 was at 0.24 at 500 episodes, first reached 0.5 at 600 (0.56; HAC's seed 0: 0.52 at 500) and "
         "0.76 at 800, then stayed between 0.72 and 0.88",
         "level 0 reached 0.84 to 1.00 of its test subgoals and its level 1 0.99 to 1.00 in every epoch",
-        "(per-epoch p90 of r_c at most -0.9996)",
-        "3.2 core-hours",
+        "Seed 1 was at 0.00 up to 400 episodes, first reached 0.5 at 900 (0.72; HAC's seed 1: 600), then "
+        "stayed between 0.64 and 0.88",
+        "level 0 reached 0.97 to 1.00 of its test subgoals and its level 1 0.997 to 1.00 in every epoch",
+        "(per-epoch p90 of r_c at most -0.9996 and -0.9991). 3.2 and 2.7 core-hours",
     ):
         assert claim in doc, claim
 
