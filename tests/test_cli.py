@@ -26,7 +26,7 @@ def test_train_writes_config_and_progress(tmp_path, capsys):
     assert main(["train", "--run-dir", str(run), "--seed", "3", *TINY]) == 0
     out = capsys.readouterr().out
     assert "epoch   1" in out and "test" in out and "run directory" in out
-    assert re.search(r"L0 sg (\d\.\d\d|-) of \d+ Q", out), out
+    assert re.search(r"L0 sg (\d\.\d\d|-) of \d+, (\d\.\d\d|-) at start Q", out), out
     saved = tomllib.loads((run / "config.toml").read_text())
     assert saved["train"]["seed"] == 3 and saved["train"]["epochs"] == 1
     assert saved["train"]["time_scales"] == [10, 10]  # the point task's preset
@@ -49,11 +49,11 @@ def test_train_writes_config_and_progress(tmp_path, capsys):
         "train/success",
     ):
         assert col in row and row[col] != ""
-    # The subgoal success is a fraction of the subgoals given, a whole number.
+    # The subgoal success is a fraction of the subgoals given, a whole number, and so is the
+    # fraction reached at start.
     given = int(row["level0/subgoals_given"])
-    assert given >= 1 and float(row["level0/subgoal_success"]) * given == pytest.approx(
-        round(float(row["level0/subgoal_success"]) * given)
-    )
+    for col in ("level0/subgoal_success", "level0/subgoals_reached_at_start"):
+        assert given >= 1 and float(row[col]) * given == pytest.approx(round(float(row[col]) * given))
 
 
 def test_an_epochs_subgoal_success_is_of_the_subgoals_given_in_its_test_episodes():
@@ -62,8 +62,10 @@ def test_an_epochs_subgoal_success_is_of_the_subgoals_given_in_its_test_episodes
 
     stats = EpochStats()
     stats.add_tests(
-        [EpisodeResult(True, 30, goals_given=[3, 2, 1], goals_reached=[2, 1, 1]),
-         EpisodeResult(False, 90, goals_given=[5, 3, 1], goals_reached=[1, 0, 0])],
+        [
+            EpisodeResult(True, 30, [3, 2, 1], goals_reached=[2, 1, 1], goals_reached_at_start=[1, 0, 0]),
+            EpisodeResult(False, 90, [5, 3, 1], goals_reached=[1, 0, 0], goals_reached_at_start=[1, 0, 0]),
+        ],
         levels=3,
     )
     row = epoch_row(1, 10, 500, 2.0, 3, stats)
@@ -72,12 +74,17 @@ def test_an_epochs_subgoal_success_is_of_the_subgoals_given_in_its_test_episodes
     assert (row["level1/subgoals_given"], row["level1/subgoal_success"]) == (5, 1 / 5)
     assert "level2/subgoals_given" not in row  # the top level's goal is the episode's: test/success
     assert isinstance(row["level0/subgoals_given"], int) and row["test/success"] == 0.5
-    assert "L0 sg 0.38 of 8 Q" in format_row(row, 3) and "L1 sg 0.20 of 5 Q" in format_row(row, 3)
-    older = {k: v for k, v in row.items() if not k.endswith("/subgoals_given")}  # a row of an older run
-    assert "L0 sg 0.38 of - Q" in format_row(older, 3)
+    # Two of level 0's eight needed no move; none of level 1's.
+    assert (row["level0/subgoals_reached_at_start"], row["level1/subgoals_reached_at_start"]) == (2 / 8, 0.0)
+    line = format_row(row, 3)
+    assert "L0 sg 0.38 of 8, 0.25 at start Q" in line and "L1 sg 0.20 of 5, 0.00 at start Q" in line
+    new_columns = ("/subgoals_given", "/subgoals_reached_at_start")
+    older = {k: v for k, v in row.items() if not k.endswith(new_columns)}  # a row of an older run
+    assert "L0 sg 0.38 of -, - at start Q" in format_row(older, 3)
     # An epoch without test episodes: no subgoals given, no fraction.
     empty = epoch_row(1, 10, 500, 2.0, 3, EpochStats())
     assert empty["level0/subgoals_given"] == 0 and math.isnan(empty["level0/subgoal_success"])
+    assert math.isnan(empty["level0/subgoals_reached_at_start"])
 
 
 def test_saved_config_can_be_given_back(tmp_path):

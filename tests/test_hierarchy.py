@@ -72,6 +72,23 @@ def test_levels_below_the_top_keep_h_attempts_in_test_episodes():
     assert result.steps == 6 and result.goals_given == [3, 1] and result.goals_reached == [0, 0]
 
 
+def test_subgoals_proposed_where_the_agent_already_is_are_counted_as_reached_at_start():
+    # The degenerate fixed point of a hierarchy: the level above proposes the current state, the
+    # level below "reaches" it without a move, and its subgoal success is 1 for no skill.
+    env = LineEnv(start=0.0, goal=5.0)
+    h = make_hierarchy(env, [2, 4], [lambda s, g: a(0.0), lambda s, g: s.copy()])
+    obs, _ = env.reset()
+    result = h.run_episode(env, obs, train=False)
+    assert not result.success and result.goals_given == [8, 1] and result.goals_reached == [8, 0]
+    assert result.goals_reached_at_start == [8, 0]
+    # Subgoals one step ahead are reached too, but none of them at start.
+    h = make_hierarchy(env, [2, 4], [lambda s, g: a(1.0), lambda s, g: s + 1.0])
+    obs, _ = env.reset()
+    result = h.run_episode(env, obs, train=False)
+    assert result.success and result.goals_given == [5, 1] and result.goals_reached == [5, 1]
+    assert result.goals_reached_at_start == [0, 0]
+
+
 @pytest.mark.parametrize("time_scales", [[4], [3, 4], [2, 3, 2], [2, 2, 2, 2]])
 def test_episode_lasts_at_most_the_product_of_time_scales(time_scales):
     env = LineEnv(start=0.0, goal=9.5)

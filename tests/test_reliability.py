@@ -444,19 +444,23 @@ def test_a_well_formed_checkpoint_with_wrong_fields_is_one_line(tmp_path, capsys
 
 
 def test_a_run_whose_rows_predate_a_column_resumes_with_that_cell_empty(tmp_path):
-    """A checkpoint written before ``subgoals_given`` existed: its rows keep an empty cell, the
-    resumed epochs fill it."""
+    """A checkpoint written before ``subgoals_given`` and ``subgoals_reached_at_start`` existed:
+    its rows keep empty cells, the resumed epochs fill them."""
     run = tmp_path / "run"
     assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *TINY]) == 0
     latest = run / "checkpoints" / "latest.pt"
     state = checkpoint.load(latest)
+    new_columns = ("level0/subgoals_given", "level0/subgoals_reached_at_start")
     for row in state["history"]:
-        del row["level0/subgoals_given"]
+        for col in new_columns:
+            del row[col]
     torch.save(state, latest)
     assert main(["train", "--resume", str(run), "--epochs", "2"]) == 0
     with open(run / "progress.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["level0/subgoals_given"] for r in rows][0] == "" and int(rows[1]["level0/subgoals_given"]) > 0
+    assert [rows[0][col] for col in new_columns] == ["", ""]
+    assert int(rows[1]["level0/subgoals_given"]) > 0
+    assert 0 <= float(rows[1]["level0/subgoals_reached_at_start"]) <= 1
 
 
 def test_a_config_that_leaves_out_the_envs_preset_is_refused():

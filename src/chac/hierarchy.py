@@ -49,6 +49,9 @@ class EpisodeResult:
     """Per level: how many goals (sequences of attempts) it was given."""
     goals_reached: list[int] = field(default_factory=list)
     """Per level: how many of them it reached."""
+    goals_reached_at_start: list[int] = field(default_factory=list)
+    """Per level: how many of them were already reached in the state they were given in (a level
+    above that proposes where the agent already is has its subgoals reached without a move)."""
 
 
 @dataclass
@@ -201,6 +204,7 @@ class Hierarchy:
         self.episode_over = False
         self._given = [0] * self.k
         self._reached = [0] * self.k
+        self._reached_at_start = [0] * self.k
         _check_finite(obs, "reset")
         self.goals = [np.zeros(0)] * self.k
         self.goals[-1] = np.asarray(obs["desired_goal"], dtype=np.float64)
@@ -210,6 +214,7 @@ class Hierarchy:
             steps=self.steps,
             goals_given=list(self._given),
             goals_reached=list(self._reached),
+            goals_reached_at_start=list(self._reached_at_start),
         )
 
     def _env_step(self, action: np.ndarray) -> np.ndarray:
@@ -235,6 +240,7 @@ class Hierarchy:
         explore = self.training and not under_test
         attempts: list[Attempt] = []
         self._given[i] += 1
+        self._reached_at_start[i] += int(goal_reached(self._project(i, state), goal, self._threshold(i)))
         n_attempts = 0
         while True:
             action = level.act(state, goal, explore)

@@ -1,8 +1,8 @@
 """The metrics of an epoch: its row's columns and arithmetic, progress.csv and TensorBoard, the console line.
 
 A row holds the counters (epoch, episodes, env steps, wall time), train and test success, and per
-level below the top the subgoal success of the test episodes with the number of subgoals it is of,
-and per level the means of the update rounds' statistics
+level below the top the subgoal success of the test episodes with the number of subgoals it is of
+and the fraction of them already reached when given, and per level the means of the update rounds' statistics
 (:data:`UPDATE_METRICS`) with the spread of the curiosity reward (:data:`CURIOSITY_SPREAD`).
 """
 
@@ -39,7 +39,11 @@ def metric_columns(levels: int) -> list[str]:
     cols = ["epoch", "episodes", "env_steps", "wall_time", "train/success", "test/success"]
     for i in range(levels):
         if i < levels - 1:
-            cols += [f"level{i}/subgoal_success", f"level{i}/subgoals_given"]
+            cols += [
+                f"level{i}/subgoal_success",
+                f"level{i}/subgoals_given",
+                f"level{i}/subgoals_reached_at_start",
+            ]
         cols += [f"level{i}/{m}" for m in UPDATE_METRICS + CURIOSITY_SPREAD]
     return cols
 
@@ -55,6 +59,8 @@ class EpochStats:
     """Per level: goals given in the test episodes."""
     test_reached: np.ndarray | None = None
     """Per level: goals reached in the test episodes."""
+    test_reached_at_start: np.ndarray | None = None
+    """Per level: goals of the test episodes already reached in the state they were given in."""
     updates: list[list[dict[str, float]]] = field(default_factory=list)
     """Per update round (one per training episode past the pre-training ones): each level's statistics."""
 
@@ -76,11 +82,13 @@ class EpochStats:
         """The epoch's test episodes: their successes, and per level the goals given and reached."""
         given = np.zeros(levels)
         reached = np.zeros(levels)
+        at_start = np.zeros(levels)
         for result in results:
             self.test_success.append(result.success)
             given += result.goals_given
             reached += result.goals_reached
-        self.test_given, self.test_reached = given, reached
+            at_start += result.goals_reached_at_start
+        self.test_given, self.test_reached, self.test_reached_at_start = given, reached, at_start
 
 
 def _mean(values: list[float]) -> float:
@@ -122,6 +130,10 @@ def epoch_row(
             row[f"level{i}/subgoal_success"] = reached / given if given else float("nan")
             # How many subgoals that fraction is of: a few make it jump between 0 and 1.
             row[f"level{i}/subgoals_given"] = given
+            # A subgoal success near 1 is no skill when the level above proposes where the
+            # agent already is: this says how many needed no move.
+            at_start = stats.test_reached_at_start[i] if stats.test_reached_at_start is not None else 0
+            row[f"level{i}/subgoals_reached_at_start"] = at_start / given if given else float("nan")
         level_updates = [u[i] for u in stats.updates if u[i]]
         for m in UPDATE_METRICS:
             values = [u[m] for u in level_updates if m in u]
@@ -223,8 +235,13 @@ def format_row(row: dict[str, float], levels: int) -> str:
     for i in range(levels):
         level = [f"L{i}"]
         if i < levels - 1:
-            given = row.get(f"level{i}/subgoals_given", math.nan)  # absent from older runs' rows
-            level.append(f"sg {fmt(row[f'level{i}/subgoal_success'], '.2f')} of {fmt(given, '.0f')}")
+            # Both are absent from older runs' rows.
+            given = row.get(f"level{i}/subgoals_given", math.nan)
+            at_start = row.get(f"level{i}/subgoals_reached_at_start", math.nan)
+            level.append(
+                f"sg {fmt(row[f'level{i}/subgoal_success'], '.2f')} of {fmt(given, '.0f')}"
+                f", {fmt(at_start, '.2f')} at start"
+            )
         level.append(f"Q {fmt(row[f'level{i}/q_mean'], '.2f')}")
         if not math.isnan(row[f"level{i}/curiosity_mean"]):
             # The mean and, so that a dead signal shows, the 10th to 90th percentile of r_c.
