@@ -54,6 +54,7 @@ def test_train_writes_config_and_progress(tmp_path, capsys):
     given = int(row["level0/subgoals_given"])
     for col in ("level0/subgoal_success", "level0/subgoals_reached_at_start"):
         assert given >= 1 and float(row[col]) * given == pytest.approx(round(float(row[col]) * given))
+        assert 0 <= float(row[col]) <= 1
 
 
 def test_an_epochs_subgoal_success_is_of_the_subgoals_given_in_its_test_episodes():

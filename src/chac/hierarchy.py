@@ -176,14 +176,13 @@ class Hierarchy:
     def _threshold(self, level: int) -> np.ndarray:
         return self.spec.goal_threshold if level == self.k - 1 else self.spec.subgoal_threshold
 
+    def _goal_reached_in(self, level: int, state: np.ndarray) -> bool:
+        """Whether level ``level``'s current goal is reached in ``state``."""
+        return bool(goal_reached(self._project(level, state), self.goals[level], self._threshold(level)))
+
     def goals_reached(self, state: np.ndarray) -> np.ndarray:
         """Per level, whether its current goal is reached in ``state``."""
-        return np.array(
-            [
-                bool(goal_reached(self._project(i, state), self.goals[i], self._threshold(i)))
-                for i in range(self.k)
-            ]
-        )
+        return np.array([self._goal_reached_in(i, state) for i in range(self.k)])
 
     def run_episode(
         self,
@@ -240,7 +239,7 @@ class Hierarchy:
         explore = self.training and not under_test
         attempts: list[Attempt] = []
         self._given[i] += 1
-        self._reached_at_start[i] += int(goal_reached(self._project(i, state), goal, self._threshold(i)))
+        self._reached_at_start[i] += int(self._goal_reached_in(i, state))
         n_attempts = 0
         while True:
             action = level.act(state, goal, explore)
