@@ -930,6 +930,8 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
             iqm[cells[0], cells[1]] = cells[6].split()[0]
     readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
     hac, chac = "HAC (eta 1)", "CHAC eta 0.5"
+    causal_seeds = re.search(r"^\| Causal dependency \| CHAC eta 0.75 \| ([\d, ]+) \|", results, flags=re.M)
+    at_seeds = {1: "at one seed", 2: "at two seeds"}.get(len(causal_seeds[1].split(",")), "at three seeds")
     twin = "CoppeliaSim reacher (MuJoCo twin)"
     for claim in (
         f"Ant reacher HAC {iqm['Ant reacher', hac]} and CHAC eta 0.5 {iqm['Ant reacher', chac]}",
@@ -939,7 +941,7 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"0.25 {iqm['Fetch reacher', 'CHAC eta 0.25']} (the paper: about twice HAC's; not reproduced at "
         "three seeds)",
         f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable) and "
-        f"CHAC eta 0.75 {iqm['Causal dependency', 'CHAC eta 0.75']} at one seed (the paper: 0.3-0.4; not "
+        f"CHAC eta 0.75 {iqm['Causal dependency', 'CHAC eta 0.75']} {at_seeds} (the paper: 0.3-0.4; not "
         "decidable)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable) and CHAC eta 0.25 {iqm[twin, 'CHAC eta 0.25']} "
         "(not decidable)",
@@ -960,24 +962,29 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         "CHAC eta 0.25 with raw inputs is not decidable at three seeds",
     ):
         assert verdict in bullets, verdict
-    # What is still to run: every configuration of the paper's has a seed; Causal dependency's CHAC
-    # has one of its three.
+    # What is still to run: every configuration of the paper's has 3 to 5 seeds but Causal
+    # dependency's CHAC, whose count (of the 3 it is to have) the README gives.
     assert not re.findall(r"^\| [^|]+ \| [^|]+ \| none yet \|", results, flags=re.M)
-    assert "Two more seeds of Causal dependency's CHAC with the paper's inputs are still to run" in readme
     rows = [line.split("|") for line in results.splitlines()]
-    seeds = {True: [], False: []}  # by whether the row is chac's input-scaled configuration
-    for cells in rows:
-        if len(cells) == 10 and re.fullmatch(r"[\d, ]+", cells[3].strip()):
-            seeds["inputs scaled" in cells[2]].append(len(cells[3].split(",")))
-    assert max(seeds[False]) == 5
-    paper_rows = {c[1].strip() + " / " + c[2].strip(): len(c[3].split(",")) for c in rows
-                  if len(c) == 10 and re.fullmatch(r"[\d, ]+", c[3].strip()) and "inputs scaled" not in c[2]}
-    assert sorted(n for n in paper_rows.values() if n < 3) == [1]
-    assert paper_rows["Causal dependency / CHAC eta 0.75"] == 1
+    paper_rows, scaled_rows = {}, []
+    for c in rows:
+        if len(c) == 10 and re.fullmatch(r"[\d, ]+", c[3].strip()):
+            n = len(c[3].split(","))
+            if "inputs scaled" in c[2]:
+                scaled_rows.append(n)
+            else:
+                paper_rows[c[1].strip() + " / " + c[2].strip()] = n
+    causal = paper_rows.pop("Causal dependency / CHAC eta 0.75")
+    assert 1 <= causal < 3 and (min(paper_rows.values()), max(paper_rows.values())) == (3, 5)
+
+    def span(counts: list[int]) -> str:
+        return f"{min(counts)}" if min(counts) == max(counts) else f"{min(counts)} to {max(counts)}"
+
     assert (
-        "(every paper's configuration has 3 to 5 seeds but Causal dependency's CHAC, which has 1 so far)"
+        "reproduced at 3 to 5 seeds per configuration of the paper's but Causal dependency's CHAC "
+        f"({causal} of its 3 seeds so far; chac's input-scaled rows: {span(scaled_rows)} seeds) and up to "
+        "2,000 episodes per run"
     ) in readme
-    assert (
-        f"reproduced at {min(seeds[False])} to 5 seeds per configuration of the paper's (chac's input-scaled "
-        f"rows: {min(seeds[True])} to {max(seeds[True])}) and up to 2,000 episodes"
-    ) in readme
+    more = {1: "One more seed", 2: "Two more seeds"}[3 - causal]
+    verb = "is" if causal == 2 else "are"
+    assert f"{more} of Causal dependency's CHAC with the paper's inputs {verb} still to run" in readme
