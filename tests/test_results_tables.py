@@ -249,10 +249,17 @@ def _causal_chac_runs(group: str):
 
 def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
     """docs/results/README.md, Causal dependency: CHAC eta 0.75 with scaled inputs, seed by seed."""
+    from chac.stats import difference_ci, iqm
+
     doc, folder, runs = _causal_chac_runs("input_norm")
-    assert sorted(runs) == [0, 1]
+    assert sorted(runs) == [0, 1, 2]
     hac = {seed: dict(c) for seed, c in _curves(folder).items()}
-    assert [hac[seed][2000] for seed in (0, 1)] == [0.88, 0.68]
+    assert [hac[seed][2000] for seed in (0, 1, 2)] == [0.88, 0.68, 1.00]
+    chac_final = [_success_by_episode(runs[seed])[2000] for seed in (0, 1, 2)]
+    hac_final = [hac[seed][2000] for seed in (0, 1, 2)]
+    assert chac_final == [0.84, 0.88, 0.80] and round(iqm(hac_final), 2) == 0.85
+    low, high = difference_ci(chac_final, hac_final)  # as `chac report` takes them, in seed order
+    assert (round(iqm(chac_final) - iqm(hac_final), 2), round(low, 2), round(high, 2)) == (-0.01, -0.16, 0.16)
     curve = _success_by_episode(runs[0])
     assert len(curve) == 20 and curve[2000] == 0.84
     assert curve[500] == 0.24 and curve[600] == 0.56
@@ -265,34 +272,105 @@ def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
     assert next(ep for ep, s in hac[1].items() if s >= 0.5) == 600
     late = [v for e, v in curve1.items() if e >= 900]
     assert (min(late), max(late)) == (0.64, 0.88)
+    curve2 = _success_by_episode(runs[2])
+    assert len(curve2) == 20 and all(curve2[e] == 0 for e in (100, 200, 300)) and curve2[400] > 0
+    assert next(ep for ep, s in curve2.items() if s >= 0.5) == 1100 and curve2[1100] == 0.56
+    assert next(ep for ep, s in hac[2].items() if s >= 0.5) == 1000
+    late2 = [v for e, v in curve2.items() if e >= 1200]
+    assert (min(late2), max(late2)) == (0.76, 0.96)
+
     def lowest(run, level: int, digits: int) -> float:
         return round(min(run.column(f"level{level}/subgoal_success")), digits)
 
     assert (lowest(runs[0], 0, 2), lowest(runs[0], 1, 2)) == (0.84, 0.99)
     assert (lowest(runs[1], 0, 2), lowest(runs[1], 1, 3)) == (0.97, 0.997)
+    assert (lowest(runs[2], 0, 2), lowest(runs[2], 1, 2)) == (0.92, 0.98)
     p90 = [max(max(r.column(f"level{lv}/curiosity_p90")) for lv in range(3)) for r in runs.values()]
-    assert [round(v, 4) for v in p90] == [-0.9996, -0.9991]
-    assert [round(r.rows[-1]["wall_time"] / 3600, 1) for r in runs.values()] == [3.2, 2.7]
+    assert [round(v, 4) for v in p90] == [-0.9996, -0.9991, -0.9988]
+    assert [round(r.rows[-1]["wall_time"] / 3600, 1) for r in runs.values()] == [3.2, 2.7, 2.3]
+    # Seed 2's subgoals reached at start: the column from its 4th epoch on (it resumed there).
+    rows2 = {int(r["episodes"]): r for r in runs[2].rows}
+    assert all(math.isnan(rows2[e]["level0/subgoals_reached_at_start"]) for e in (100, 200, 300))
+    start = {e: (round(r["level0/subgoals_reached_at_start"], 2), int(r["level0/subgoals_given"]))
+             for e, r in rows2.items() if e >= 400}
+    assert (start[400], start[500], start[1000], start[1500]) == ((0.99, 23208), (0.99, 22122), (0.70, 9440),
+                                                                  (0.00, 211))
+    assert [round(rows2[e]["level0/subgoal_success"], 2) for e in (400, 500)] == [1.00, 1.00]
+    assert [curve2[e] for e in (400, 500)] == [0.04, 0.08] and curve2[1500] == 0.96
+    per_failure = {
+        e: round(r["level0/subgoals_reached_at_start"] * r["level0/subgoals_given"] / ((1 - curve2[e]) * 25))
+        for e, r in rows2.items() if e >= 400
+    }
+    assert [per_failure[e] for e in (400, 500, 600)] == [955, 953, 950]
+    later = [v for e, v in per_failure.items() if e >= 700]
+    assert (min(later), max(later)) == (0, 727)
     for claim in (
-        "**CHAC eta 0.75 with scaled inputs, seeds 0 and 1 (two so far), ended at 0.84 and 0.88**, against "
-        "HAC's 0.88 and 0.68 on the same seeds",
+        "**CHAC eta 0.75 with scaled inputs shows no difference from HAC with scaled inputs at three seeds: "
+        "its seeds ended at 0.84, 0.88 and 0.80, 0.84 [0.80, 0.88]**, against HAC's 0.88, 0.68 and 1.00 on "
+        "the same seeds (0.85 [0.68, 1.00]); the bootstrap interval of the difference of the IQMs, -0.01 "
+        "[-0.16, 0.16] (`chac report`), holds 0",
         "Seed 0 was at 0.24 at 500 episodes, first reached 0.5 at 600 (0.56; HAC's seed 0: 0.52 at 500) and "
         "0.76 at 800, then stayed between 0.72 and 0.88",
         "level 0 reached 0.84 to 1.00 of its test subgoals and its level 1 0.99 to 1.00 in every epoch",
         "Seed 1 was at 0.00 up to 400 episodes, first reached 0.5 at 900 (0.72; HAC's seed 1: 600), then "
         "stayed between 0.64 and 0.88",
         "level 0 reached 0.97 to 1.00 of its test subgoals and its level 1 0.997 to 1.00 in every epoch",
-        "(per-epoch p90 of r_c at most -0.9996 and -0.9991). 3.2 and 2.7 core-hours",
+        "Seed 2 was at 0.00 up to 300 episodes, first reached 0.5 at 1,100 (0.56; HAC's seed 2: 1,000), then "
+        "stayed between 0.76 and 0.96 from 1,200; its level 0 reached 0.92 to 1.00 of its test subgoals and "
+        "its level 1 0.98 to 1.00 in every epoch",
+        "(per-epoch p90 of r_c at most -0.9996, -0.9991 and -0.9988). 3.2, 2.7 and 2.3 core-hours",
+        "so its CSV has it from 400 episodes. At 400 and 500 episodes, with test success 0.04 and 0.08 and "
+        "level-0 subgoal success 1.00, 0.99 of level 0's 23,208 and 22,122 test subgoals were already "
+        "reached where they were given",
+        "(0.70 of 9,440 at 1,000 episodes; none of 211 at 1,500, the epoch with 0.96 test success)",
+        "the subgoals reached at start were 955, 953 and 950 at 400, 500 and 600 episodes",
+        "and 0 to 727 from 700 episodes on",
     ):
         assert claim in doc, claim
+
+
+def test_the_input_scaled_chac_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, input scaling: CHAC on top of a working HAC, per task."""
+    from chac.results import find_runs
+
+    doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
+    first, p90 = {}, []
+    for task in ("fetch_reacher", "arm_reacher", "causal_dependency"):
+        for run in find_runs([ROOT / "docs/results/input_norm" / task]):
+            eta = float(run.config["eta"])
+            first.setdefault((task, eta), []).append(run.rows[0]["test/success"])
+            if eta < 1:
+                levels = int(run.config["levels"])
+                p90.append(max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(levels)))
+    assert first["fetch_reacher", 0.25] == [1.0] * 3
+    assert (min(first["fetch_reacher", 1.0]), max(first["fetch_reacher", 1.0])) == (0.64, 0.92)
+    assert len(p90) == 9 and round(max(p90), 4) == -0.9987
+    for claim in (
+        "CHAC eta 0.25 with the paper's `history` normaliser was one epoch faster on Fetch (1.00 at 100 "
+        "episodes on 3 of 3 seeds, HAC 0.64 to 0.92)",
+        "and CHAC eta 0.75 no different on Causal dependency (0.84 [0.80, 0.88] against HAC's 0.85 [0.68, "
+        "1.00] at three seeds each), with a dead curiosity reward in all nine CHAC runs (per-epoch p90 of "
+        "r_c at most -0.9987)",
+    ):
+        assert claim in doc, claim
+    for row in ("| Causal dependency | HAC (eta 1), inputs scaled (chac's, not the paper's) | 0, 1, 2 |",
+                "| Causal dependency | CHAC eta 0.75, inputs scaled (chac's, not the paper's) | 0, 1, 2 |"):
+        assert row in doc
+    assert "| 0.85 [0.68, 1.00] |" in doc and "| 0.84 [0.80, 0.88] |" in doc
 
 
 def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
     """docs/results/README.md, Causal dependency: CHAC eta 0.75 with the paper's raw inputs."""
     from chac.results import load_run
+    from chac.stats import difference_ci, iqm
 
     doc, folder, runs = _causal_chac_runs("reproduction")
-    assert sorted(runs) == [0]
+    assert sorted(runs) == [0, 1]
+    finals = [_success_by_episode(runs[seed])[2000] for seed in (0, 1)]
+    hac = [dict(c)[2000] for _, c in sorted(_curves(folder).items())]
+    low, high = difference_ci(finals, hac)
+    assert finals == [0.0, 0.04] and round(iqm(finals), 2) == 0.02
+    assert (round(iqm(finals) - iqm(hac), 2), round(low, 2), round(high, 2)) == (-0.17, -0.52, 0.04)
     run = runs[0]
     curve = _success_by_episode(run)
     assert len(curve) == 20 and curve[100] == 0.08 and all(curve[e] == 0.0 for e in range(200, 2001, 100))
@@ -309,10 +387,38 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
     p90 = max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(3))
     assert round(p90, 4) == -0.9993
     assert round(run.rows[-1]["wall_time"] / 3600, 1) == 4.1
+    seed1 = runs[1]
+    curve1 = _success_by_episode(seed1)
+    assert len(curve1) == 20 and max(curve1.values()) == 0.08 == curve1[700] and curve1[2000] == 0.04
+    level0 = seed1.column("level0/subgoal_success")
+    assert max(level0[:9]) > 0.99 and min(level0[:9]) < 0.01 and round(max(level0[9:]), 3) == 0.011
+    rows1 = {int(r["episodes"]): r for r in seed1.rows}
+    assert all(math.isnan(rows1[e]["level0/subgoals_reached_at_start"]) for e in range(100, 701, 100))
+    seen = [
+        (round(rows1[e]["level0/subgoal_success"], 2), round(rows1[e]["level0/subgoals_reached_at_start"], 2),
+         rows1[e]["level0/subgoals_given"])
+        for e in (800, 900)
+    ]
+    assert seen == [(0.99, 0.80, 21016), (0.89, 0.88, 12487)]
+    late = [rows1[e] for e in range(1000, 2001, 100)]
+    assert round(max(r["level0/subgoals_reached_at_start"] for r in late), 3) == 0.007
+    given = [r["level0/subgoals_given"] for r in late]
+    assert (min(given), max(given)) == (2421, 2529)
+    p90_1 = max(max(seed1.column(f"level{lv}/curiosity_p90")) for lv in range(3))
+    assert round(p90_1, 4) == -0.9951 and round(seed1.rows[-1]["wall_time"] / 3600, 1) == 2.9
     for claim in (
-        "**CHAC eta 0.75 with the paper's raw inputs, seed 0 (one seed so far), ended at 0.00**: its test "
-        "success was 0.08 at 100 episodes and 0.00 in each of the 19 epochs after it, and its train success "
-        "0.00 from 1,100 episodes on",
+        "**CHAC eta 0.75 with the paper's raw inputs, seeds 0 and 1 (two so far), ended at 0.00 and 0.04** "
+        "(0.02 [0.00, 0.04]; the bootstrap interval of its IQM minus HAC's, -0.17 [-0.52, 0.04], holds 0). "
+        "Seed 0's test success was 0.08 at 100 episodes and 0.00 in each of the 19 epochs after it, and its "
+        "train success 0.00 from 1,100 episodes on",
+        "Seed 1's test success was at most 0.08 in every epoch (0.08 at 700 episodes) and 0.04 at 2,000; its "
+        "level 0 alternated in the same way up to 900 episodes and collapsed for good from 1,000 (at most "
+        "0.011 from then on)",
+        "at 800 and 900 episodes, with level-0 subgoal success 0.99 and 0.89, 0.80 and 0.88 of level 0's "
+        "21,016 and 12,487 test subgoals were already reached where they were given; from 1,000 episodes on, "
+        "at most 0.007 of the 2,421 to 2,529 it was given per epoch",
+        "(p90 at most -0.9951). 2.9 core-hours. Two seeds decide nothing.",
+        "(and with CHAC eta 0.75 for good on both raw Causal seeds so far, from 1,000 episodes)",
         "(1.00 in five epochs, 0.001 in two) and collapsed for good from 1,000 (at most 0.004 from then on), "
         "as HAC's seed 2 did from 800",
         "level-0 critic loss then stayed at 0.56 to 0.58 from 1,200 episodes on",
