@@ -114,3 +114,19 @@ def test_an_input_norm_file_is_its_reproduction_file_with_scaled_inputs(path, tm
     assert grid["sweep_dir"] == f"sweeps/input_norm/{path.stem}"
     assert "NOT the paper's" in path.read_text()
     assert all(c.input_norm == "bounds" for c in planned(path, tmp_path)[1])
+
+
+def test_the_readme_lists_the_input_norm_files_and_which_have_no_runs():
+    """README, "Reproducing the paper": the tasks of experiments/input_norm/, and those whose runs
+    are not yet committed under docs/results/input_norm/."""
+    root = EXPERIMENTS.parent
+    readme = " ".join((root / "README.md").read_text().split())
+    names = {"fetch_reacher": "Fetch reacher", "causal_dependency": "Causal dependency",
+             "arm_reacher": "the arm twin", "ur5_reacher": "UR5 reacher"}
+    assert sorted(p.stem for p in INPUT_NORM) == sorted(names)
+    listed = "same runs for Fetch reacher, Causal dependency, the arm twin and UR5 reacher with `--input-norm"
+    assert listed in readme
+    for stem in names:
+        has_runs = any((root / "docs/results/input_norm" / stem).glob("*/progress.csv"))
+        assert has_runs == (stem != "ur5_reacher")
+    assert "UR5's has no runs yet" in readme
