@@ -302,13 +302,17 @@ def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
         for e, r in rows2.items() if e >= 400
     }
     assert [per_failure[e] for e in (400, 500, 600)] == [955, 953, 950]
+    after = [start[e] for e in start if e >= 1000 and e != 1500]
+    assert (min(a for a, _ in after), max(a for a, _ in after)) == (0.61, 0.87) and start[1000][0] == 0.70
+    given_after = [n for e, (_, n) in start.items() if e >= 1000]
+    assert (min(given_after), max(given_after)) == (211, 9440)
     later = [v for e, v in per_failure.items() if e >= 700]
     assert (min(later), max(later)) == (0, 727)
     for claim in (
-        "**CHAC eta 0.75 with scaled inputs shows no difference from HAC with scaled inputs at three seeds: "
-        "its seeds ended at 0.84, 0.88 and 0.80, 0.84 [0.80, 0.88]**, against HAC's 0.88, 0.68 and 1.00 on "
-        "the same seeds (0.85 [0.68, 1.00]); the bootstrap interval of the difference of the IQMs, -0.01 "
-        "[-0.16, 0.16] (`chac report`), holds 0",
+        "**CHAC eta 0.75 with scaled inputs: no difference from HAC with scaled inputs detected at three "
+        "seeds (not decidable): its seeds ended at 0.84, 0.88 and 0.80, 0.84 [0.80, 0.88]**, against HAC's "
+        "0.88, 0.68 and 1.00 on the same seeds (0.85 [0.68, 1.00]); the bootstrap interval of the difference "
+        "of the IQMs, -0.01 [-0.16, 0.16] (`chac report`), holds 0",
         "Seed 0 was at 0.24 at 500 episodes, first reached 0.5 at 600 (0.56; HAC's seed 0: 0.52 at 500) and "
         "0.76 at 800, then stayed between 0.72 and 0.88",
         "level 0 reached 0.84 to 1.00 of its test subgoals and its level 1 0.99 to 1.00 in every epoch",
@@ -322,9 +326,11 @@ def test_the_causal_chac_scaled_statement_holds_in_the_committed_runs():
         "so its CSV has it from 400 episodes. At 400 and 500 episodes, with test success 0.04 and 0.08 and "
         "level-0 subgoal success 1.00, 0.99 of level 0's 23,208 and 22,122 test subgoals were already "
         "reached where they were given",
-        "(0.70 of 9,440 at 1,000 episodes; none of 211 at 1,500, the epoch with 0.96 test success)",
-        "the subgoals reached at start were 955, 953 and 950 at 400, 500 and 600 episodes",
-        "and 0 to 727 from 700 episodes on",
+        "fraction fell to 0.70 (of 9,440) by 1,000 episodes and then stayed between 0.61 and 0.87 in every "
+        "epoch but one (none of 211 at 1,500, the epoch with 0.96 test success); what fell as the run "
+        "learned was the number of subgoals given (211 to 9,440 per epoch from 1,000 episodes on)",
+        "the subgoals reached at start were at most 955, 953 and 950 at 400, 500 and 600 episodes",
+        "and at most 0 to 727 from 700 episodes on",
     ):
         assert claim in doc, claim
 
@@ -348,9 +354,9 @@ def test_the_input_scaled_chac_statement_holds_in_the_committed_runs():
     for claim in (
         "CHAC eta 0.25 with the paper's `history` normaliser was one epoch faster on Fetch (1.00 at 100 "
         "episodes on 3 of 3 seeds, HAC 0.64 to 0.92)",
-        "and CHAC eta 0.75 no different on Causal dependency (0.84 [0.80, 0.88] against HAC's 0.85 [0.68, "
-        "1.00] at three seeds each), with a dead curiosity reward in all nine CHAC runs (per-epoch p90 of "
-        "r_c at most -0.9987)",
+        "and CHAC eta 0.75 not detectably different on Causal dependency (0.84 [0.80, 0.88] against HAC's "
+        "0.85 [0.68, 1.00] at three seeds each), with a dead curiosity reward in all nine CHAC runs "
+        "(per-epoch p90 of r_c at most -0.9987)",
     ):
         assert claim in doc, claim
     for row in ("| Causal dependency | HAC (eta 1), inputs scaled (chac's, not the paper's) | 0, 1, 2 |",
@@ -404,6 +410,8 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
     assert round(max(r["level0/subgoals_reached_at_start"] for r in late), 3) == 0.007
     given = [r["level0/subgoals_given"] for r in late]
     assert (min(given), max(given)) == (2421, 2529)
+    # "about 100 per test episode, one per 10 of the 1,000 steps a failed episode runs" (H = 10 at each level)
+    assert list(seed1.config["time_scales"]) == [10, 10, 10] and all(95 < g / 25 < 105 for g in given)
     p90_1 = max(max(seed1.column(f"level{lv}/curiosity_p90")) for lv in range(3))
     assert round(p90_1, 4) == -0.9951 and round(seed1.rows[-1]["wall_time"] / 3600, 1) == 2.9
     for claim in (
@@ -417,7 +425,8 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
         "at 800 and 900 episodes, with level-0 subgoal success 0.99 and 0.89, 0.80 and 0.88 of level 0's "
         "21,016 and 12,487 test subgoals were already reached where they were given; from 1,000 episodes on, "
         "at most 0.007 of the 2,421 to 2,529 it was given per epoch",
-        "(p90 at most -0.9951). 2.9 core-hours. Two seeds decide nothing.",
+        "(p90 at most -0.9951). 2.9 core-hours. Two seeds decide nothing (at two seeds the bootstrap "
+        "interval is the span of the two finals, not a 95% interval)",
         "(and with CHAC eta 0.75 for good on both raw Causal seeds so far, from 1,000 episodes)",
         "(1.00 in five epochs, 0.001 in two) and collapsed for good from 1,000 (at most 0.004 from then on), "
         "as HAC's seed 2 did from 800",
@@ -1070,8 +1079,13 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         assert verdict in bullets, verdict
     # What is still to run: every configuration of the paper's has 3 to 5 seeds but Causal
     # dependency's CHAC, whose count (of the 3 it is to have) the README gives.
-    assert not re.findall(r"^\| [^|]+ \| [^|]+ \| none yet \|", results, flags=re.M)
     rows = [line.split("|") for line in results.splitlines()]
+    none_yet = [
+        (c[1].strip(), "inputs scaled" in c[2]) for c in rows if len(c) == 10 and c[3].strip() == "none yet"
+    ]
+    # Only UR5's input-scaled rows have no runs yet, as the README says.
+    assert sorted(none_yet) == [("UR5 reacher", True), ("UR5 reacher", True)]
+    assert "UR5's has no runs yet" in readme
     paper_rows, scaled_rows = {}, []
     for c in rows:
         if len(c) == 10 and re.fullmatch(r"[\d, ]+", c[3].strip()):
