@@ -53,6 +53,8 @@ TASKS: list[tuple[str, str, dict[str, str], list[str]]] = [
 
 def _cell(values: list[float]) -> str:
     s = summarise(values)
+    if s.n == 1:  # a bootstrap of one run is that run: no interval to show
+        return f"{s.iqm:.2f} (one seed: no interval)"
     return f"{s.iqm:.2f} [{s.ci_low:.2f}, {s.ci_high:.2f}]"
 
 

@@ -116,9 +116,9 @@ def test_an_input_norm_file_is_its_reproduction_file_with_scaled_inputs(path, tm
     assert all(c.input_norm == "bounds" for c in planned(path, tmp_path)[1])
 
 
-def test_the_readme_lists_the_input_norm_files_and_which_have_no_runs():
-    """README, "Reproducing the paper": the tasks of experiments/input_norm/, and those whose runs
-    are not yet committed under docs/results/input_norm/."""
+def test_the_readme_lists_the_input_norm_files_and_their_runs():
+    """README, "Reproducing the paper": the tasks of experiments/input_norm/, each with runs committed
+    under docs/results/input_norm/, UR5's with one HAC seed only."""
     root = EXPERIMENTS.parent
     readme = " ".join((root / "README.md").read_text().split())
     names = {"fetch_reacher": "Fetch reacher", "causal_dependency": "Causal dependency",
@@ -127,6 +127,7 @@ def test_the_readme_lists_the_input_norm_files_and_which_have_no_runs():
     listed = "same runs for Fetch reacher, Causal dependency, the arm twin and UR5 reacher with `--input-norm"
     assert listed in readme
     for stem in names:
-        has_runs = any((root / "docs/results/input_norm" / stem).glob("*/progress.csv"))
-        assert has_runs == (stem != "ur5_reacher")
-    assert "UR5's has no runs yet" in readme
+        assert any((root / "docs/results/input_norm" / stem).glob("*/progress.csv")), stem
+    ur5 = sorted(p.parent.name for p in (root / "docs/results/input_norm/ur5_reacher").glob("*/progress.csv"))
+    assert ur5 == ["chac-UR5Reacher-v1__hac-inputsbounds__0"]
+    assert "UR5's has one HAC seed so far and no CHAC run)" in readme

@@ -155,7 +155,10 @@ def test_chac_report_over_a_tasks_runs_prints_the_tables_cells(capsys):
             fields = printed[f"eta={eta:g}"]
             cell = module._cell([r.rows[-1]["test/success"] for r in group])
             iqm, low, high = float(fields[4]), float(fields[5].strip("[,")), float(fields[6].strip("]"))
-            assert cell == f"{iqm:.2f} [{low:.2f}, {high:.2f}]", (stem, variant, eta)
+            if len(group) == 1:  # one run: the report's interval is the run itself, the cell says so
+                assert low == iqm == high and cell == f"{iqm:.2f} (one seed: no interval)", (stem, variant)
+            else:
+                assert cell == f"{iqm:.2f} [{low:.2f}, {high:.2f}]", (stem, variant, eta)
             checked += 1
     rows = [line for line in module.table().splitlines() if line.startswith("| ") and "none yet" not in line]
     assert checked == len(rows) - 1 >= 15  # every row with runs (the header aside)
@@ -234,6 +237,56 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert "(two of them had reached 0.60 and 0.28, then collapsed)" in readme
     assert "HAC with raw inputs ends at 0.00, 0.56 and 0.00 (seeds 0 to 2" in readme
     assert "with scaled inputs at 0.88, 0.68 and 1.00" in readme
+
+
+def test_the_ur5_input_scaled_statement_holds_in_the_committed_runs():
+    """docs/results/README.md, "Input scaling": UR5 reacher's HAC with scaled inputs, seed 0."""
+    from chac.results import load_run
+
+    results = ROOT / "docs/results"
+    doc = " ".join((results / "README.md").read_text().split())
+    raw = _curves(results / "reproduction/ur5_reacher")
+    assert sorted(raw) == [0, 1, 2]
+    scaled = _curves(results / "input_norm/ur5_reacher")
+    assert sorted(scaled) == [0]  # HAC only: the CHAC row has no runs yet
+
+    spans = {}
+    for seed, curve in [*raw.items(), ("scaled", scaled[0])]:
+        first = next(i for i, (_, s) in enumerate(curve) if s >= 0.5)
+        after = [s for _, s in curve[first:]]
+        spans[seed] = (curve[first][0], min(after), max(after), curve[-1])
+    assert spans == {
+        0: (600, 0.36, 0.92, (2000, 0.92)), 1: (700, 0.0, 0.88, (2000, 0.0)),
+        2: (1000, 0.24, 0.92, (2000, 0.68)),
+        "scaled": (500, 0.24, 0.92, (2000, 0.68)),
+    }
+    run = load_run(results / "input_norm/ur5_reacher/chac-UR5Reacher-v1__hac-inputsbounds__0")
+    assert run.config["input_norm"] == "bounds" and float(run.config["eta"]) == 1.0
+    rows = {int(r["episodes"]): r for r in run.rows}
+    level0 = [round(rows[e]["level0/subgoal_success"], 2) for e in range(900, 2001, 100)]
+    assert level0[0] == 0.02 and (min(level0[1:]), max(level0[1:])) == (0.34, 0.99)
+    late = [rows[e] for e in range(1400, 2000, 100)]
+    at_start = [round(r["level0/subgoals_reached_at_start"], 2) for r in late]
+    assert (min(at_start), max(at_start)) == (0.62, 0.98)
+    assert (min(r["test/success"] for r in late), max(r["test/success"] for r in late)) == (0.28, 0.92)
+    assert round(run.rows[-1]["wall_time"] / 3600, 1) == 1.2
+    for claim in (
+        "**UR5 reacher, one HAC seed: scaling did not steady it.**",
+        "HAC seed 0 first reached 0.5 test success at 500 episodes (raw inputs: 600, 700 and 1,000 on "
+        "seeds 0 to 2), then swung between 0.24 and 0.92 from epoch to epoch, as the raw runs did, and "
+        "ended at 0.68 (raw: 0.92, 0.00 and 0.68)",
+        "Its level 0 fell to 0.02 of its test subgoals at 900 episodes and was at 0.34 to 0.99 in every "
+        "later epoch. From 1,400 to 1,900 episodes 0.62 to 0.98 of level 0's test subgoals were already "
+        "reached where they were given, in epochs whose test success was 0.28 to 0.92",
+        "1.2 core-hours",
+        "| UR5 reacher | HAC (eta 1), inputs scaled (chac's, not the paper's) | 0 | 2,000 | 1,796,048 | 1.2 "
+        "| 0.68 (one seed: no interval) |",
+        "A row of one seed gives that run's value and no interval (the bootstrap of one run is the run).",
+        "| UR5 reacher | seeds 0-2: 0.5 first at 600 / 700 / 1,000 episodes, then 0.36 to 0.92 / 0.00 to "
+        "0.88 / 0.24 to 0.92 from epoch to epoch; final 0.92 / 0.00 / 0.68 after 2,000 episodes | seed 0 "
+        "(one so far): 0.5 first at 500 episodes, then 0.24 to 0.92; final 0.68 after 2,000 episodes |",
+    ):
+        assert claim in doc, claim
 
 
 def _causal_chac_runs(group: str):
@@ -1083,9 +1136,8 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
     none_yet = [
         (c[1].strip(), "inputs scaled" in c[2]) for c in rows if len(c) == 10 and c[3].strip() == "none yet"
     ]
-    # Only UR5's input-scaled rows have no runs yet, as the README says.
-    assert sorted(none_yet) == [("UR5 reacher", True), ("UR5 reacher", True)]
-    assert "UR5's has no runs yet" in readme
+    # Only UR5's input-scaled CHAC row has no runs yet, as the README says.
+    assert none_yet == [("UR5 reacher", True)] and "UR5's has one HAC seed so far and no CHAC run)" in readme
     paper_rows, scaled_rows = {}, []
     for c in rows:
         if len(c) == 10 and re.fullmatch(r"[\d, ]+", c[3].strip()):
