@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -421,15 +422,16 @@ def test_the_input_scaled_chac_statement_holds_in_the_committed_runs():
 def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
     """docs/results/README.md, Causal dependency: CHAC eta 0.75 with the paper's raw inputs."""
     from chac.results import load_run
-    from chac.stats import difference_ci, iqm
+    from chac.stats import bootstrap_ci, difference_ci, iqm
 
     doc, folder, runs = _causal_chac_runs("reproduction")
-    assert sorted(runs) == [0, 1]
-    finals = [_success_by_episode(runs[seed])[2000] for seed in (0, 1)]
+    assert sorted(runs) == [0, 1, 2]
+    finals = [_success_by_episode(runs[seed])[2000] for seed in (0, 1, 2)]
     hac = [dict(c)[2000] for _, c in sorted(_curves(folder).items())]
     low, high = difference_ci(finals, hac)
-    assert finals == [0.0, 0.04] and round(iqm(finals), 2) == 0.02
-    assert (round(iqm(finals) - iqm(hac), 2), round(low, 2), round(high, 2)) == (-0.17, -0.52, 0.04)
+    assert finals == [0.0, 0.04, 0.04] and round(iqm(finals), 2) == 0.03
+    assert (round(iqm(finals) - iqm(hac), 2), round(low, 2), round(high, 2)) == (-0.16, -0.53, 0.04)
+    assert round(bootstrap_ci(finals)[1], 2) == 0.04 < 0.3  # the interval leaves out the paper's 0.3-0.4
     run = runs[0]
     curve = _success_by_episode(run)
     assert len(curve) == 20 and curve[100] == 0.08 and all(curve[e] == 0.0 for e in range(200, 2001, 100))
@@ -467,9 +469,27 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
     assert list(seed1.config["time_scales"]) == [10, 10, 10] and all(95 < g / 25 < 105 for g in given)
     p90_1 = max(max(seed1.column(f"level{lv}/curiosity_p90")) for lv in range(3))
     assert round(p90_1, 4) == -0.9951 and round(seed1.rows[-1]["wall_time"] / 3600, 1) == 2.9
+    seed2 = runs[2]
+    saved = tomllib.loads((seed2.path / "config.toml").read_text())
+    assert saved["git_commit"].startswith("e799047")  # the chac that writes the at-start column
+    curve2 = _success_by_episode(seed2)
+    assert len(curve2) == 20 and max(curve2.values()) == 0.08 == curve2[1500] and curve2[2000] == 0.04
+    level0 = seed2.column("level0/subgoal_success")
+    assert [i for i, v in enumerate(level0) if v < 0.02] == [1, 8]  # 200 and 900 episodes
+    others = [round(v, 2) for i, v in enumerate(level0) if i not in (1, 8)]
+    assert (min(others), max(others)) == (0.76, 1.0)
+    train2 = seed2.column("train/success")[1:]
+    assert (min(train2), max(train2)) == (0.15, 0.43)
+    late = seed2.rows[9:]  # from 1,000 episodes on
+    at_start = [round(r["level0/subgoals_reached_at_start"], 2) for r in late]
+    at_start1 = [round(r["level1/subgoals_reached_at_start"], 2) for r in late]
+    assert (min(at_start), max(at_start), min(at_start1), max(at_start1)) == (0.66, 1.0, 0.98, 1.0)
+    p90_2 = max(max(seed2.column(f"level{lv}/curiosity_p90")) for lv in range(3))
+    assert round(p90_2, 4) == -0.9961 and round(seed2.rows[-1]["wall_time"] / 3600, 1) == 2.5
     for claim in (
-        "**CHAC eta 0.75 with the paper's raw inputs, seeds 0 and 1 (two so far), ended at 0.00 and 0.04** "
-        "(0.02 [0.00, 0.04]; the bootstrap interval of its IQM minus HAC's, -0.17 [-0.52, 0.04], holds 0). "
+        "**CHAC eta 0.75 with the paper's raw inputs, seeds 0 to 2, ended at 0.00, 0.04 and 0.04** (0.03 "
+        "[0.00, 0.04], an interval that leaves out the paper's 0.3 to 0.4; the bootstrap interval of its IQM "
+        "minus HAC's, -0.16 [-0.53, 0.04], holds 0, so against our HAC it is not decidable). "
         "Seed 0's test success was 0.08 at 100 episodes and 0.00 in each of the 19 epochs after it, and its "
         "train success 0.00 from 1,100 episodes on",
         "Seed 1's test success was at most 0.08 in every epoch (0.08 at 700 episodes) and 0.04 at 2,000; its "
@@ -478,9 +498,16 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
         "at 800 and 900 episodes, with level-0 subgoal success 0.99 and 0.89, 0.80 and 0.88 of level 0's "
         "21,016 and 12,487 test subgoals were already reached where they were given; from 1,000 episodes on, "
         "at most 0.007 of the 2,421 to 2,529 it was given per epoch",
-        "(p90 at most -0.9951). 2.9 core-hours. Two seeds decide nothing (at two seeds the bootstrap "
-        "interval is the span of the two finals, not a 95% interval)",
-        "(and with CHAC eta 0.75 for good on both raw Causal seeds so far, from 1,000 episodes)",
+        "(p90 at most -0.9951). 2.9 core-hours. Seed 2 ran under e799047 from its first epoch. Its test "
+        "success was at most 0.08 (at 1,500 episodes) and 0.04 at 2,000, but its level 0 did not collapse: "
+        "it reached under 0.02 of its test subgoals at 200 and 900 episodes and 0.76 to 1.00 in the other 18 "
+        "epochs, and its train success was 0.15 to 0.43 in every epoch from 200 episodes on. From 1,000 "
+        "episodes on, 0.66 to 1.00 of level 0's test subgoals and 0.98 to 1.00 of level 1's were already "
+        "reached where they were given",
+        "reached where they were given: levels 2 and 1 kept proposing where the rod already was, the state "
+        "scaled seed 2 was in at 400 and 500 episodes, before it learned. Its curiosity reward was dead at "
+        "all three levels (p90 at most -0.9961). 2.5 core-hours.",
+        "(and with CHAC eta 0.75 for good on two of the three raw Causal seeds, from 1,000 episodes)",
         "(1.00 in five epochs, 0.001 in two) and collapsed for good from 1,000 (at most 0.004 from then on), "
         "as HAC's seed 2 did from 800",
         "level-0 critic loss then stayed at 0.56 to 0.58 from 1,200 episodes on",
@@ -1098,8 +1125,6 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
             iqm[cells[0], cells[1]] = cells[6].split()[0]
     readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
     hac, chac = "HAC (eta 1)", "CHAC eta 0.5"
-    causal_seeds = re.search(r"^\| Causal dependency \| CHAC eta 0.75 \| ([\d, ]+) \|", results, flags=re.M)
-    at_seeds = {1: "at one seed", 2: "at two seeds"}.get(len(causal_seeds[1].split(",")), "at three seeds")
     twin = "CoppeliaSim reacher (MuJoCo twin)"
     for claim in (
         f"Ant reacher HAC {iqm['Ant reacher', hac]} and CHAC eta 0.5 {iqm['Ant reacher', chac]}",
@@ -1109,8 +1134,8 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"0.25 {iqm['Fetch reacher', 'CHAC eta 0.25']} (the paper: about twice HAC's; not reproduced at "
         "three seeds)",
         f"Causal dependency HAC {iqm['Causal dependency', hac]} (the paper: at most 0.12; not decidable) and "
-        f"CHAC eta 0.75 {iqm['Causal dependency', 'CHAC eta 0.75']} {at_seeds} (the paper: 0.3-0.4; not "
-        "decidable)",
+        f"CHAC eta 0.75 {iqm['Causal dependency', 'CHAC eta 0.75']} (the paper: 0.3-0.4; not reproduced at "
+        "three seeds)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable) and CHAC eta 0.25 {iqm[twin, 'CHAC eta 0.25']} "
         "(not decidable)",
         "(the paper: about 0.9 both; reproduced)",
@@ -1126,12 +1151,13 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         "**Fetch reacher: HAC's number is reproduced",
         "**CHAC eta 0.25 with raw inputs: not reproduced at three seeds",
         "**Causal dependency: HAC with raw inputs is not decidable",
+        "CHAC eta 0.75 with raw inputs is not reproduced at three seeds (0.00, 0.04 and 0.04; the paper: 0.3 "
+        "to 0.4).**",
         "**CoppeliaSim reacher's MuJoCo twin: HAC with raw inputs is unstable, with scaled inputs not; "
         "CHAC eta 0.25 with raw inputs is not decidable at three seeds",
     ):
         assert verdict in bullets, verdict
-    # What is still to run: every configuration of the paper's has 3 to 5 seeds but Causal
-    # dependency's CHAC, whose count (of the 3 it is to have) the README gives.
+    # Every configuration of the paper's has 3 to 5 seeds; the input-scaled rows' counts as the README gives.
     rows = [line.split("|") for line in results.splitlines()]
     none_yet = [
         (c[1].strip(), "inputs scaled" in c[2]) for c in rows if len(c) == 10 and c[3].strip() == "none yet"
@@ -1146,17 +1172,13 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
                 scaled_rows.append(n)
             else:
                 paper_rows[c[1].strip() + " / " + c[2].strip()] = n
-    causal = paper_rows.pop("Causal dependency / CHAC eta 0.75")
-    assert 1 <= causal < 3 and (min(paper_rows.values()), max(paper_rows.values())) == (3, 5)
+    assert (min(paper_rows.values()), max(paper_rows.values())) == (3, 5)
 
     def span(counts: list[int]) -> str:
         return f"{min(counts)}" if min(counts) == max(counts) else f"{min(counts)} to {max(counts)}"
 
     assert (
-        "reproduced at 3 to 5 seeds per configuration of the paper's but Causal dependency's CHAC "
-        f"({causal} of its 3 seeds so far; chac's input-scaled rows: {span(scaled_rows)} seeds) and up to "
-        "2,000 episodes per run"
+        "reproduced at 3 to 5 seeds per configuration of the paper's (chac's input-scaled rows: "
+        f"{span(scaled_rows)} seeds) and up to 2,000 episodes per run"
     ) in readme
-    more = {1: "One more seed", 2: "Two more seeds"}[3 - causal]
-    verb = "is" if causal == 2 else "are"
-    assert f"{more} of Causal dependency's CHAC with the paper's inputs {verb} still to run" in readme
+    assert "still to run" not in readme
