@@ -44,7 +44,7 @@ def test_a_paper_file_plans_hac_and_three_etas_times_seven_seeds_of_2000_episode
 @pytest.mark.parametrize("path", REPRODUCTION, ids=lambda p: p.stem)
 def test_a_reproduction_file_plans_hac_and_one_eta(path, tmp_path):
     grid, configs = planned(path, tmp_path)
-    seeds = 5 if path.stem == "ant_four_rooms" else 3
+    seeds = 5 if path.stem in ("ant_four_rooms", "arm_reacher") else 3
     assert grid["eta"][0] == 1.0 and len(grid["eta"]) == 2 and grid["seeds"] == list(range(seeds))
     assert len(configs) == 2 * seeds
     assert all(c.curiosity_norm == "history" and c.epochs * c.train_episodes == 2000 for c in configs)

@@ -208,16 +208,30 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
             assert next(ep for ep, success in curve if success >= 0.9) <= 200
             assert curve[-1] == (500, 1.0)  # the early stop: 0.99 over 4 epochs
     arm = _curves(results / "reproduction/arm_reacher")
-    assert sorted(arm) == [0, 1, 2]
+    assert sorted(arm) == [0, 1, 2, 3, 4]
     assert arm[0][1] == (200, 0.96) and [s for _, s in arm[0][2:]] == [0.0] * 18
     pairs = zip(arm[1][1:], arm[1], strict=False)
     collapses = [ep for (ep, s), (_, before) in pairs if s == 0.0 and before > 0]  # falls to 0
     assert arm[1][1] == (200, 0.72) and collapses == [400, 900] and arm[1][-1] == (1500, 1.0)
     assert next(ep for ep, s in arm[1] if s == 1.0) == 600
     assert next(ep for ep, s in arm[2] if s == 1.0) == 400 and arm[2][-1] == (600, 1.0)
-    # Causal dependency: raw inputs fail at the top level on seed 0, scaled ones learn.
+    # Seeds 3 and 4: 1.00 at 200 and 300 episodes, then at most 0.04 from 500 on, level 0 at most
+    # 0.05 and 0.02 of its test subgoals from 300 and 500 on.
+    assert dict(arm[3])[200] == dict(arm[4])[300] == 1.0
+    assert all(max(s for ep, s in arm[seed] if ep >= 500) == 0.04 for seed in (3, 4))
     from chac.results import load_run
 
+    for seed, start, most in ((3, 2, 0.05), (4, 4, 0.02)):
+        run = load_run(results / f"reproduction/arm_reacher/chac-ArmReacher-v0__hac__{seed}")
+        level0 = run.column("level0/subgoal_success")
+        assert round(max(level0[start:]), 2) == most and max(level0[:start]) > 0.6
+    doc = " ".join((results / "README.md").read_text().split())
+    assert ("Seeds 3 and 4, run later to give the twin five seeds (its runs are cheap), reached 1.00 at 200 "
+            "and 300 episodes and then at most 0.04 in every epoch from 500 episodes on, their level 0 "
+            "reaching at most 0.05 and 0.02 of their test subgoals from 300 and 500 episodes on") in doc
+    assert "seeds 3, 4: 1.00 at 200 and 300 episodes, at most 0.04 from 500 on |" in doc
+    assert "on three arm seeds (0, 3 and 4)" in doc
+    # Causal dependency: raw inputs fail at the top level on seed 0, scaled ones learn.
     seed0 = load_run(results / "reproduction/causal_dependency/chac-CausalDependency-v0__hac__0")
     assert len(seed0.rows) == 20 and seed0.rows[-1]["test/success"] == 0.0
     assert max(seed0.column("test/success")) == 0.12
@@ -535,19 +549,37 @@ def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     assert max(level0[i] for i in (1, 2, 3, 6, 8, 9, 10, 11)) == 0.92
     p90 = [max(chac0.column(f"level{i}/curiosity_p90")) for i in (0, 1)]
     assert p90[0] <= -0.9999 and p90[1] <= -0.998
-    assert "CHAC eta 0.25 with raw inputs ended at 1.00, 0.16 and 1.00 (seeds 0 to 2):" in doc
+    assert "CHAC eta 0.25 with raw inputs ended at 1.00, 0.16, 1.00 and 1.00 (seeds 0 to 3;" in doc
     cells = {line.split("|")[2].strip(): line.split("|")[7].strip() for line in doc_lines
              if line.startswith("| CoppeliaSim reacher (MuJoCo twin) |")}
-    assert f"{cells['CHAC eta 0.25']}, against HAC's {cells['HAC (eta 1)']};" in doc
+    assert f"{cells['CHAC eta 0.25']}, against HAC's {cells['HAC (eta 1)']} (seeds 0 to 4: 0.00," in doc
     from chac.stats import difference_ci, iqm
 
     by_seed = sorted(find_runs([results / "reproduction/arm_reacher"]), key=lambda r: int(r.config["seed"]))
     finals = {eta: [r.rows[-1]["test/success"] for r in by_seed if float(r.config["eta"]) == eta]
               for eta in (1.0, 0.25)}
-    assert finals == {1.0: [0.0, 1.0, 1.0], 0.25: [1.0, 0.16, 1.0]}
-    assert [round(v, 2) for v in difference_ci(finals[0.25], finals[1.0])] == [-0.56, 0.72]
-    assert round(iqm(finals[0.25]) / iqm(finals[1.0]), 2) == 1.08
-    assert "interval of the difference of the IQMs is [-0.56, 0.72], and the ratio of the IQMs, 1.08" in doc
+    assert finals == {1.0: [0.0, 1.0, 1.0, 0.0, 0.0], 0.25: [1.0, 0.16, 1.0, 1.0]}
+    assert [round(v, 2) for v in difference_ci(finals[0.25], finals[1.0])] == [-0.42, 1.0]
+    assert round(iqm(finals[0.25]) / iqm(finals[1.0]), 2) == 3.0
+    assert "interval of the difference of the IQMs is [-0.42, 1.00], and the ratio of the IQMs, 3.00" in doc
+    assert "(seeds 0 to 4: 0.00, 1.00, 1.00, 0.00 and 0.00)" in doc
+    # "each after reaching 0.96 to 1.00 by 300 episodes"
+    hac_runs = [r for r in by_seed if float(r.config["eta"]) == 1.0]
+    failed = [r for r in hac_runs if r.rows[-1]["test/success"] == 0]
+    assert [round(max(r.column("test/success")[:3]), 2) for r in failed] == [0.96, 1.0, 1.0]
+    assert ("Three of CHAC's four seeds converged and one failed within 2,000 episodes (seed 1); two of "
+            "HAC's five converged and three failed (seeds 0, 3 and 4, each after reaching 0.96 to 1.00 by "
+            "300 episodes)") in doc
+    assert ("CHAC eta 0.25 with raw inputs is not decidable at four seeds so far (1.00 against HAC's 0.33 "
+            "at five)") in doc
+    chac3 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__3")
+    assert chac3.stopped_early and round(chac3.rows[-1]["wall_time"] / 3600, 2) == 0.53
+    curve3 = [s for _, s in sorted(_success_by_episode(chac3).items())]
+    assert curve3 == [0.04, 0.92, 1, 1, 1, 0.92, 1, 1, 1, 1]
+    assert max(chac3.column("level0/curiosity_p90")) <= -0.9999
+    assert max(chac3.column("level1/curiosity_p90")) <= -0.997
+    assert ("Seed 3 (0.53 core-hours) was at 0.04 at 100 episodes, 0.92 at 200 and 600 and 1.00 in every "
+            "other epoch from 300 on, and stopped early at 1,000 (r_c p90 at most -0.9999 and -0.997)") in doc
     chac2 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__2")
     assert chac2.stopped_early and round(chac2.rows[-1]["wall_time"] / 3600, 2) == 0.43
     assert [s for _, s in sorted(_success_by_episode(chac2).items())] == [0.52, 0.44, 1, 1, 0.76, 1, 1, 1, 1]
@@ -1154,7 +1186,7 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         "CHAC eta 0.75 with raw inputs is not reproduced at three seeds (0.00, 0.04 and 0.04; the paper: 0.3 "
         "to 0.4).**",
         "**CoppeliaSim reacher's MuJoCo twin: HAC with raw inputs is unstable, with scaled inputs not; "
-        "CHAC eta 0.25 with raw inputs is not decidable at three seeds",
+        "CHAC eta 0.25 with raw inputs is not decidable at four seeds so far",
     ):
         assert verdict in bullets, verdict
     # Every configuration of the paper's has 3 to 5 seeds; the input-scaled rows' counts as the README gives.
