@@ -226,11 +226,29 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
         level0 = run.column("level0/subgoal_success")
         assert round(max(level0[start:]), 2) == most and max(level0[:start]) > 0.6
     doc = " ".join((results / "README.md").read_text().split())
-    assert ("Seeds 3 and 4, run later to give the twin five seeds (its runs are cheap), reached 1.00 at 200 "
-            "and 300 episodes and then at most 0.04 in every epoch from 500 episodes on, their level 0 "
-            "reaching at most 0.05 and 0.02 of their test subgoals from 300 and 500 episodes on") in doc
+    assert ("Seeds 3 and 4, run later (under e65f4fb) to give the twin five seeds (its runs took under 1 "
+            "core-hour each), reached 1.00 at 200 and 300 episodes and then at most 0.04 in every epoch from "
+            "500 episodes on, their level 0 reaching at most 0.05 and 0.02 of their test subgoals from 300 "
+            "and 500 episodes on") in doc
     assert "seeds 3, 4: 1.00 at 200 and 300 episodes, at most 0.04 from 500 on |" in doc
     assert "on three arm seeds (0, 3 and 4)" in doc
+    for seed in (3, 4):
+        config = results / f"reproduction/arm_reacher/chac-ArmReacher-v0__hac__{seed}/config.toml"
+        saved = tomllib.loads(config.read_text())
+        assert saved["git_commit"].startswith("e65f4fb")
+    # "whose runs took under 1 core-hour each" (README and here): every committed arm twin run.
+    from chac.results import find_runs
+
+    arm_runs = find_runs([results / "reproduction/arm_reacher", results / "input_norm/arm_reacher"])
+    assert len(arm_runs) >= 15 and all(r.rows[-1]["wall_time"] / 3600 < 1 for r in arm_runs)
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "5 for Ant four rooms and the arm twin, whose runs took under 1 core-hour each;" in readme
+    # "every CHAC run (per-epoch p90 of r_c at most -0.997)" on the arm twin with raw inputs.
+    chac_arm = [r for r in arm_runs if float(r.config["eta"]) == 0.25 and r.config["input_norm"] != "bounds"]
+    assert len(chac_arm) >= 4
+    assert max(max(r.column(f"level{lv}/curiosity_p90")) for r in chac_arm for lv in (0, 1)) <= -0.997
+    assert ("With the curiosity reward dead in every CHAC run (per-epoch p90 of r_c at most -0.997, below) "
+            "this CHAC is close to HAC with its reward shifted and scaled by eta") in doc
     # Causal dependency: raw inputs fail at the top level on seed 0, scaled ones learn.
     seed0 = load_run(results / "reproduction/causal_dependency/chac-CausalDependency-v0__hac__0")
     assert len(seed0.rows) == 20 and seed0.rows[-1]["test/success"] == 0.0
@@ -249,6 +267,18 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     # The README's summary of the same runs.
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "ends its 2,000 episodes at 0.00 to 0.08 test success on 3 of 3 seeds" in readme
+    # "on the arm twin 3 seeds of 5 collapse for good; with --input-norm bounds HAC reaches 1.00 on every
+    # seed run (3 on Fetch, N on the arm twin so far) and stops early by 500 episodes"
+    collapsed = [s for s, c in arm.items() if max(v for _, v in c[-5:]) <= 0.04]
+    assert collapsed == [0, 3, 4] and len(arm) == 5
+    scaled = {task: _curves(results / "input_norm" / task) for task in ("fetch_reacher", "arm_reacher")}
+    assert all(c[-1][1] == 1.0 and c[-1][0] <= 500 for runs in scaled.values() for c in runs.values())
+    n_fetch, n_arm = len(scaled["fetch_reacher"]), len(scaled["arm_reacher"])
+    assert ("and on the arm twin 3 seeds of 5 collapse for good; with `--input-norm bounds` HAC reaches 1.00 "
+            f"on every seed run ({n_fetch} on Fetch, {n_arm} on the arm twin so far) and stops early by 500 "
+            "episodes") in readme
+    doc = " ".join((results / "README.md").read_text().split())
+    assert "With `--input-norm bounds` seeds 0 to 2 reached 1.00 by 200 episodes and stopped early" in doc
     assert "(two of them had reached 0.60 and 0.28, then collapsed)" in readme
     assert "HAC with raw inputs ends at 0.00, 0.56 and 0.00 (seeds 0 to 2" in readme
     assert "with scaled inputs at 0.88, 0.68 and 1.00" in readme
@@ -286,7 +316,7 @@ def test_the_ur5_input_scaled_statement_holds_in_the_committed_runs():
     assert (min(r["test/success"] for r in late), max(r["test/success"] for r in late)) == (0.28, 0.92)
     assert round(run.rows[-1]["wall_time"] / 3600, 1) == 1.2
     for claim in (
-        "**UR5 reacher, one HAC seed: scaling did not steady it.**",
+        "**UR5 reacher, one HAC seed: on it, scaling did not steady HAC.**",
         "HAC seed 0 first reached 0.5 test success at 500 episodes (raw inputs: 600, 700 and 1,000 on "
         "seeds 0 to 2), then swung between 0.24 and 0.92 from epoch to epoch, as the raw runs did, and "
         "ended at 0.68 (raw: 0.92, 0.00 and 0.68)",
@@ -502,8 +532,9 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
     assert round(p90_2, 4) == -0.9961 and round(seed2.rows[-1]["wall_time"] / 3600, 1) == 2.5
     for claim in (
         "**CHAC eta 0.75 with the paper's raw inputs, seeds 0 to 2, ended at 0.00, 0.04 and 0.04** (0.03 "
-        "[0.00, 0.04], an interval that leaves out the paper's 0.3 to 0.4; the bootstrap interval of its IQM "
-        "minus HAC's, -0.16 [-0.53, 0.04], holds 0, so against our HAC it is not decidable). "
+        "[0.00, 0.04]: all three finals far below the paper's 0.3 to 0.4, though at three seeds the "
+        "interval is about the span of the finals; the bootstrap interval of its IQM minus HAC's, -0.16 "
+        "[-0.53, 0.04], holds 0, so against our HAC it is not decidable). "
         "Seed 0's test success was 0.08 at 100 episodes and 0.00 in each of the 19 epochs after it, and its "
         "train success 0.00 from 1,100 episodes on",
         "Seed 1's test success was at most 0.08 in every epoch (0.08 at 700 episodes) and 0.04 at 2,000; its "
@@ -513,7 +544,8 @@ def test_the_causal_chac_raw_statement_holds_in_the_committed_runs():
         "21,016 and 12,487 test subgoals were already reached where they were given; from 1,000 episodes on, "
         "at most 0.007 of the 2,421 to 2,529 it was given per epoch",
         "(p90 at most -0.9951). 2.9 core-hours. Seed 2 ran under e799047 from its first epoch. Its test "
-        "success was at most 0.08 (at 1,500 episodes) and 0.04 at 2,000, but its level 0 did not collapse: "
+        "success was at most 0.08 (at 1,500 episodes) and 0.04 at 2,000, but its level 0 did not collapse "
+        "for good as seeds 0 and 1's did: "
         "it reached under 0.02 of its test subgoals at 200 and 900 episodes and 0.76 to 1.00 in the other 18 "
         "epochs, and its train success was 0.15 to 0.43 in every epoch from 200 episodes on. From 1,000 "
         "episodes on, 0.66 to 1.00 of level 0's test subgoals and 0.98 to 1.00 of level 1's were already "
@@ -1158,6 +1190,9 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
     readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
     hac, chac = "HAC (eta 1)", "CHAC eta 0.5"
     twin = "CoppeliaSim reacher (MuJoCo twin)"
+    twin_chac = re.search(r"^\| CoppeliaSim reacher \(MuJoCo twin\) \| CHAC eta 0.25 \| ([\d, ]+) \|",
+                          results, re.M)
+    twin_chac_seeds = "" if len(twin_chac[1].split(",")) == 5 else "at four seeds so far "
     for claim in (
         f"Ant reacher HAC {iqm['Ant reacher', hac]} and CHAC eta 0.5 {iqm['Ant reacher', chac]}",
         f"Ant four rooms HAC {iqm['Ant four rooms', hac]} and CHAC eta 0.5 {iqm['Ant four rooms', chac]}",
@@ -1169,7 +1204,7 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         f"CHAC eta 0.75 {iqm['Causal dependency', 'CHAC eta 0.75']} (the paper: 0.3-0.4; not reproduced at "
         "three seeds)",
         f"CoppeliaSim reacher HAC {iqm[twin, hac]} (unstable) and CHAC eta 0.25 {iqm[twin, 'CHAC eta 0.25']} "
-        "(not decidable)",
+        f"{twin_chac_seeds}(not decidable)",
         "(the paper: about 0.9 both; reproduced)",
         "(the paper: 0.4-0.5 and 0.65-0.8; HAC's reproduced at five seeds, CHAC ahead but the difference not "
         "decided by them)",
