@@ -203,10 +203,11 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert {s: c[-1] for s, c in raw_fetch.items()} == {0: (2000, 0.08), 1: (2000, 0.0), 2: (2000, 0.0)}
     for task in ("fetch_reacher", "arm_reacher"):
         scaled = _curves(results / "input_norm" / task)
-        assert sorted(scaled) == [0, 1, 2], task
-        for curve in scaled.values():
+        assert sorted(scaled) == ([0, 1, 2, 3, 4] if task == "arm_reacher" else [0, 1, 2]), task
+        for seed, curve in scaled.items():
             assert next(ep for ep, success in curve if success >= 0.9) <= 200
-            assert curve[-1] == (500, 1.0)  # the early stop: 0.99 over 4 epochs
+            # the early stop (0.99 over 4 epochs): at 500, on the arm twin's seeds 3 and 4 at 400
+            assert curve[-1] == (400 if seed in (3, 4) else 500, 1.0)
     arm = _curves(results / "reproduction/arm_reacher")
     assert sorted(arm) == [0, 1, 2, 3, 4]
     assert arm[0][1] == (200, 0.96) and [s for _, s in arm[0][2:]] == [0.0] * 18
@@ -275,10 +276,12 @@ def test_the_input_scaling_section_holds_in_the_committed_runs():
     assert all(c[-1][1] == 1.0 and c[-1][0] <= 500 for runs in scaled.values() for c in runs.values())
     n_fetch, n_arm = len(scaled["fetch_reacher"]), len(scaled["arm_reacher"])
     assert ("and on the arm twin 3 seeds of 5 collapse for good; with `--input-norm bounds` HAC reaches 1.00 "
-            f"on every seed run ({n_fetch} on Fetch, {n_arm} on the arm twin so far) and stops early by 500 "
+            f"on every seed run ({n_fetch} on Fetch, {n_arm} on the arm twin) and stops early by 500 "
             "episodes") in readme
     doc = " ".join((results / "README.md").read_text().split())
-    assert "With `--input-norm bounds` seeds 0 to 2 reached 1.00 by 200 episodes and stopped early" in doc
+    assert ("With `--input-norm bounds` every seed reached 1.00 by 200 episodes and stopped early at 500 "
+            "(seeds 0 to 2) or 400 (seeds 3 and 4, whose raw runs collapsed).") in doc
+    assert "| seeds 0-4: 0.9 by 200 episodes, 1.00 and early stop at 500 (seeds 3, 4: 400) |" in doc
     assert "(two of them had reached 0.60 and 0.28, then collapsed)" in readme
     assert "HAC with raw inputs ends at 0.00, 0.56 and 0.00 (seeds 0 to 2" in readme
     assert "with scaled inputs at 0.88, 0.68 and 1.00" in readme
@@ -832,7 +835,7 @@ def test_the_chac_rows_with_scaled_inputs_hold_in_the_committed_runs():
     first = {}  # per task: HAC's and CHAC's first-epoch test success, CHAC's early-stop episode
     for task in ("fetch_reacher", "arm_reacher"):
         hac, chac = _curves(results / task), _curves(results / task, eta=0.25)
-        assert sorted(hac) == sorted(chac) == [0, 1, 2], task
+        assert sorted(chac) == [0, 1, 2] and {0, 1, 2} <= set(hac), task  # the arm twin's HAC has 3, 4 too
         assert all(s == 1.0 for seed in (0, 1, 2) for _, s in chac[seed][1:]), task  # 1.00 from 200
         first[task] = (
             [hac[s][0][1] for s in (0, 1, 2)], [chac[s][0][1] for s in (0, 1, 2)],
