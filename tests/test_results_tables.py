@@ -451,12 +451,12 @@ def test_the_input_scaled_chac_statement_holds_in_the_committed_runs():
                 p90.append(max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(levels)))
     assert first["fetch_reacher", 0.25] == [1.0] * 3
     assert (min(first["fetch_reacher", 1.0]), max(first["fetch_reacher", 1.0])) == (0.64, 0.92)
-    assert len(p90) == 9 and round(max(p90), 4) == -0.9987
+    assert len(p90) == 10 and round(max(p90), 4) == -0.9987
     for claim in (
         "CHAC eta 0.25 with the paper's `history` normaliser was one epoch faster on Fetch (1.00 at 100 "
         "episodes on 3 of 3 seeds, HAC 0.64 to 0.92)",
         "and CHAC eta 0.75 not detectably different on Causal dependency (0.84 [0.80, 0.88] against HAC's "
-        "0.85 [0.68, 1.00] at three seeds each), with a dead curiosity reward in all nine CHAC runs "
+        "0.85 [0.68, 1.00] at three seeds each), with a dead curiosity reward in all ten CHAC runs "
         "(per-epoch p90 of r_c at most -0.9987)",
     ):
         assert claim in doc, claim
@@ -835,11 +835,12 @@ def test_the_chac_rows_with_scaled_inputs_hold_in_the_committed_runs():
     first = {}  # per task: HAC's and CHAC's first-epoch test success, CHAC's early-stop episode
     for task in ("fetch_reacher", "arm_reacher"):
         hac, chac = _curves(results / task), _curves(results / task, eta=0.25)
-        assert sorted(chac) == [0, 1, 2] and {0, 1, 2} <= set(hac), task  # the arm twin's HAC has 3, 4 too
+        seeds = sorted(chac)
+        assert seeds == ([0, 1, 2, 3] if task == "arm_reacher" else [0, 1, 2]), task
+        assert set(seeds) <= set(hac), task
         assert all(s == 1.0 for seed in (0, 1, 2) for _, s in chac[seed][1:]), task  # 1.00 from 200
         first[task] = (
-            [hac[s][0][1] for s in (0, 1, 2)], [chac[s][0][1] for s in (0, 1, 2)],
-            [chac[s][-1][0] for s in (0, 1, 2)],
+            [hac[s][0][1] for s in seeds], [chac[s][0][1] for s in seeds], [chac[s][-1][0] for s in seeds],
         )
         for run in find_runs([results / task]):
             if float(run.config["eta"]) == 0.25:
@@ -848,7 +849,12 @@ def test_the_chac_rows_with_scaled_inputs_hold_in_the_committed_runs():
                 for column in ("level0/curiosity_p10", "level0/curiosity_p90"):
                     assert all(abs(v + 1) < 0.0003 for v in run.column(column)[1:]), run.path
     assert first["fetch_reacher"] == ([0.76, 0.64, 0.92], [1.0, 1.0, 1.0], [400, 400, 400])
-    assert first["arm_reacher"] == ([0.80, 0.84, 0.92], [0.76, 0.96, 0.92], [500, 400, 500])
+    assert first["arm_reacher"] == ([0.80, 0.84, 0.92, 0.96], [0.76, 0.96, 0.92, 1.0], [500, 400, 500, 400])
+    assert [s for _, s in _curves(results / "arm_reacher", eta=0.25)[3]] == [1.0, 1.0, 0.96, 1.0]
+    doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
+    assert ("CHAC eta 0.25 with scaled inputs (seeds 0 to 3 so far) did the same (0.76, 0.96, 0.92 and 1.00 "
+            "at 100 episodes, HAC 0.80, 0.84, 0.92 and 0.96; 1.00 from 200 on but for seed 3's 0.96 at 300; "
+            "early stops at 500, 400, 500 and 400): no difference") in doc
 
 
 def test_the_ur5_statements_hold_in_the_committed_runs():
