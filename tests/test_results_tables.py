@@ -451,12 +451,12 @@ def test_the_input_scaled_chac_statement_holds_in_the_committed_runs():
                 p90.append(max(max(run.column(f"level{lv}/curiosity_p90")) for lv in range(levels)))
     assert first["fetch_reacher", 0.25] == [1.0] * 3
     assert (min(first["fetch_reacher", 1.0]), max(first["fetch_reacher", 1.0])) == (0.64, 0.92)
-    assert len(p90) == 10 and round(max(p90), 4) == -0.9987
+    assert len(p90) == 11 and round(max(p90), 4) == -0.9987
     for claim in (
         "CHAC eta 0.25 with the paper's `history` normaliser was one epoch faster on Fetch (1.00 at 100 "
         "episodes on 3 of 3 seeds, HAC 0.64 to 0.92)",
         "and CHAC eta 0.75 not detectably different on Causal dependency (0.84 [0.80, 0.88] against HAC's "
-        "0.85 [0.68, 1.00] at three seeds each), with a dead curiosity reward in all ten CHAC runs "
+        "0.85 [0.68, 1.00] at three seeds each), with a dead curiosity reward in all eleven CHAC runs "
         "(per-epoch p90 of r_c at most -0.9987)",
     ):
         assert claim in doc, claim
@@ -584,7 +584,7 @@ def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     assert max(level0[i] for i in (1, 2, 3, 6, 8, 9, 10, 11)) == 0.92
     p90 = [max(chac0.column(f"level{i}/curiosity_p90")) for i in (0, 1)]
     assert p90[0] <= -0.9999 and p90[1] <= -0.998
-    assert "CHAC eta 0.25 with raw inputs ended at 1.00, 0.16, 1.00 and 1.00 (seeds 0 to 3;" in doc
+    assert "CHAC eta 0.25 with raw inputs ended at 1.00, 0.16, 1.00, 1.00 and 1.00 (seeds 0 to 4):" in doc
     cells = {line.split("|")[2].strip(): line.split("|")[7].strip() for line in doc_lines
              if line.startswith("| CoppeliaSim reacher (MuJoCo twin) |")}
     assert f"{cells['CHAC eta 0.25']}, against HAC's {cells['HAC (eta 1)']} (seeds 0 to 4: 0.00," in doc
@@ -593,20 +593,22 @@ def test_the_arm_twin_chac_statement_holds_in_the_committed_runs():
     by_seed = sorted(find_runs([results / "reproduction/arm_reacher"]), key=lambda r: int(r.config["seed"]))
     finals = {eta: [r.rows[-1]["test/success"] for r in by_seed if float(r.config["eta"]) == eta]
               for eta in (1.0, 0.25)}
-    assert finals == {1.0: [0.0, 1.0, 1.0, 0.0, 0.0], 0.25: [1.0, 0.16, 1.0, 1.0]}
-    assert [round(v, 2) for v in difference_ci(finals[0.25], finals[1.0])] == [-0.42, 1.0]
+    assert finals == {1.0: [0.0, 1.0, 1.0, 0.0, 0.0], 0.25: [1.0, 0.16, 1.0, 1.0, 1.0]}
+    assert [round(v, 2) for v in difference_ci(finals[0.25], finals[1.0])] == [-0.28, 1.0]
     assert round(iqm(finals[0.25]) / iqm(finals[1.0]), 2) == 3.0
-    assert "interval of the difference of the IQMs is [-0.42, 1.00], and the ratio of the IQMs, 3.00" in doc
+    assert "interval of the difference of the IQMs is [-0.28, 1.00], and the ratio of the IQMs, 3.00" in doc
+    chac4 = _success_by_episode(
+        load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__4"))
+    assert (chac4[300], chac4[400], chac4[900], max(chac4), chac4[1300]) == (0.0, 0.0, 0.08, 1300, 1.0)
     assert "(seeds 0 to 4: 0.00, 1.00, 1.00, 0.00 and 0.00)" in doc
     # "each after reaching 0.96 to 1.00 by 300 episodes"
     hac_runs = [r for r in by_seed if float(r.config["eta"]) == 1.0]
     failed = [r for r in hac_runs if r.rows[-1]["test/success"] == 0]
     assert [round(max(r.column("test/success")[:3]), 2) for r in failed] == [0.96, 1.0, 1.0]
-    assert ("Three of CHAC's four seeds converged and one failed within 2,000 episodes (seed 1); two of "
-            "HAC's five converged and three failed (seeds 0, 3 and 4, each after reaching 0.96 to 1.00 by "
-            "300 episodes)") in doc
-    assert ("CHAC eta 0.25 with raw inputs is not decidable at four seeds so far (1.00 against HAC's 0.33 "
-            "at five)") in doc
+    assert ("Four of CHAC's five seeds converged (seed 4 after falls to 0.00 at 300 and 400 episodes and "
+            "0.08 at 900) and one failed within 2,000 episodes (seed 1); two of HAC's five converged and "
+            "three failed (seeds 0, 3 and 4, each after reaching 0.96 to 1.00 by 300 episodes)") in doc
+    assert "CHAC eta 0.25 with raw inputs is not decidable at five seeds (1.00 against HAC's 0.33)" in doc
     chac3 = load_run(results / "reproduction/arm_reacher/chac-ArmReacher-v0__chac-eta0.25__3")
     assert chac3.stopped_early and round(chac3.rows[-1]["wall_time"] / 3600, 2) == 0.53
     curve3 = [s for _, s in sorted(_success_by_episode(chac3).items())]
@@ -836,7 +838,7 @@ def test_the_chac_rows_with_scaled_inputs_hold_in_the_committed_runs():
     for task in ("fetch_reacher", "arm_reacher"):
         hac, chac = _curves(results / task), _curves(results / task, eta=0.25)
         seeds = sorted(chac)
-        assert seeds == ([0, 1, 2, 3] if task == "arm_reacher" else [0, 1, 2]), task
+        assert seeds == ([0, 1, 2, 3, 4] if task == "arm_reacher" else [0, 1, 2]), task
         assert set(seeds) <= set(hac), task
         assert all(s == 1.0 for seed in (0, 1, 2) for _, s in chac[seed][1:]), task  # 1.00 from 200
         first[task] = (
@@ -849,12 +851,13 @@ def test_the_chac_rows_with_scaled_inputs_hold_in_the_committed_runs():
                 for column in ("level0/curiosity_p10", "level0/curiosity_p90"):
                     assert all(abs(v + 1) < 0.0003 for v in run.column(column)[1:]), run.path
     assert first["fetch_reacher"] == ([0.76, 0.64, 0.92], [1.0, 1.0, 1.0], [400, 400, 400])
-    assert first["arm_reacher"] == ([0.80, 0.84, 0.92, 0.96], [0.76, 0.96, 0.92, 1.0], [500, 400, 500, 400])
+    assert first["arm_reacher"] == (
+        [0.80, 0.84, 0.92, 0.96, 1.0], [0.76, 0.96, 0.92, 1.0, 0.96], [500, 400, 500, 400, 400])
     assert [s for _, s in _curves(results / "arm_reacher", eta=0.25)[3]] == [1.0, 1.0, 0.96, 1.0]
     doc = " ".join((ROOT / "docs/results/README.md").read_text().split())
-    assert ("CHAC eta 0.25 with scaled inputs (seeds 0 to 3 so far) did the same (0.76, 0.96, 0.92 and 1.00 "
-            "at 100 episodes, HAC 0.80, 0.84, 0.92 and 0.96; 1.00 from 200 on but for seed 3's 0.96 at 300; "
-            "early stops at 500, 400, 500 and 400): no difference") in doc
+    assert ("CHAC eta 0.25 with scaled inputs (seeds 0 to 4) did the same (0.76, 0.96, 0.92, 1.00 and 0.96 "
+            "at 100 episodes, HAC 0.80, 0.84, 0.92, 0.96 and 1.00; 1.00 from 200 on but for seed 3's 0.96 at "
+            "300; early stops at 500, 400, 500, 400 and 400): no difference") in doc
 
 
 def test_the_ur5_statements_hold_in_the_committed_runs():
@@ -1230,7 +1233,7 @@ def test_the_readmes_summary_of_the_results_table_follows_the_table():
         "CHAC eta 0.75 with raw inputs is not reproduced at three seeds (0.00, 0.04 and 0.04; the paper: 0.3 "
         "to 0.4).**",
         "**CoppeliaSim reacher's MuJoCo twin: HAC with raw inputs is unstable, with scaled inputs not; "
-        "CHAC eta 0.25 with raw inputs is not decidable at four seeds so far",
+        "CHAC eta 0.25 with raw inputs is not decidable at five seeds",
     ):
         assert verdict in bullets, verdict
     # Every configuration of the paper's has 3 to 5 seeds; the input-scaled rows' counts as the README gives.
