@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import subprocess
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -145,6 +147,25 @@ def tiny_config(**changes: object) -> TrainConfig:
         quiet=True,
     )
     return TrainConfig(**{**values, **changes})
+
+
+@pytest.fixture(scope="session")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished one-epoch tiny run, trained once per test process (copy it with ``run_copy``
+    before changing it)."""
+    from chac.cli import main
+
+    run = tmp_path_factory.mktemp("finished") / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *tiny_args()]) == 0
+    return run
+
+
+@pytest.fixture
+def run_copy(finished_run: Path, tmp_path: Path) -> Path:
+    """A copy of ``finished_run`` that a test may damage."""
+    copy = tmp_path / "run"
+    shutil.copytree(finished_run, copy)
+    return copy
 
 
 def run_main(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 import textwrap
 
@@ -44,21 +43,6 @@ def one_line(capsys, *needles: str) -> str:
     for needle in needles:
         assert needle in err[0], err[0]
     return err[0]
-
-
-@pytest.fixture(scope="module")
-def finished_run(tmp_path_factory):
-    """A finished one-epoch run (copy it before damaging it)."""
-    run = tmp_path_factory.mktemp("outside") / "run"
-    assert main(["train", "--run-dir", str(run), *TINY]) == 0
-    return run
-
-
-@pytest.fixture
-def run_copy(finished_run, tmp_path):
-    copy = tmp_path / "copy"
-    shutil.copytree(finished_run, copy)
-    return copy
 
 
 # --- config files and sweep grids ---------------------------------------------------------------

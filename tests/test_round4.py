@@ -8,7 +8,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -29,21 +28,6 @@ from chac.training.checkpoint import CheckpointError
 
 def _err_lines(capsys) -> list[str]:
     return capsys.readouterr().err.strip().splitlines()
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    """A finished one-epoch run (copy it with ``run_copy`` before changing it)."""
-    run = tmp_path_factory.mktemp("round4") / "run"
-    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *tiny_args()]) == 0
-    return run
-
-
-@pytest.fixture
-def run_copy(trained, tmp_path):
-    copy = tmp_path / "run"
-    shutil.copytree(trained, copy)
-    return copy
 
 
 # --- report and plot: unfinished runs -------------------------------------------------------------

@@ -405,3 +405,31 @@ def test_eval_fps_sets_the_videos_frame_rate(tiny_run, tmp_path, capsys):
     assert Image.open(out).info["duration"] == 200  # ms per frame at 5 fps
     assert main(["eval", str(run), "--fps", "0"]) == 2
     assert "--fps must be 1 to 240" in capsys.readouterr().err
+
+
+def test_a_full_disk_at_finished_json_is_one_line_exit_1_and_leaves_no_temporary_file(
+    tmp_path, capsys, monkeypatch
+):
+    import errno
+
+    from conftest import tiny_args
+
+    real_write_text = Path.write_text
+
+    def full_at_finished(self, text, *args, **kwargs):
+        if self.name == ".finished.json.tmp":
+            real_write_text(self, text[:3], *args, **kwargs)  # a part written, then the disk is full
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write_text(self, text, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full_at_finished)
+    run = tmp_path / "run"
+    code, err = run_main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *tiny_args()], capsys)
+    assert code == 1 and err.strip().splitlines() == [
+        f"chac train: error: cannot write {run / 'finished.json'}: No space left on device"
+    ], err
+    assert not (run / "finished.json").exists() and not list(run.glob(".*.tmp*"))
+    monkeypatch.undo()
+    # --resume finishes it: finished.json is written, no epoch is run twice.
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0
+    assert (run / "finished.json").is_file() and len(without_wall_time(run / "progress.csv")) == 1

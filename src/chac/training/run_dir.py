@@ -60,10 +60,15 @@ def git_commit() -> str:
 def write_run_config(run_dir: Path, config: TrainConfig) -> None:
     """config.toml: the effective configuration, written atomically (temporary file, rename)."""
     saved = {"chac_version": __version__, "git_commit": git_commit(), "train": config.to_dict()}
-    path = run_dir / "config.toml"
-    tmp = path.with_name(".config.toml.tmp")
+    write_text_atomic(run_dir / "config.toml", tomli_w.dumps(saved))
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` beside ``path``, then rename: ``path`` holds the old or the new text, and a
+    failed write (a full disk, say) leaves no temporary file behind."""
+    tmp = path.with_name(f".{path.name}.tmp")
     try:
-        tmp.write_text(tomli_w.dumps(saved), encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
     except OSError as e:
         with contextlib.suppress(OSError):
@@ -74,10 +79,7 @@ def write_run_config(run_dir: Path, config: TrainConfig) -> None:
 def update_run_config(run_dir: Path, config: TrainConfig) -> None:
     """Rewrite config.toml of a resumed run given more epochs, so that it stays true: it says how
     many epochs the run is now meant to reach."""
-    try:
-        write_run_config(run_dir, config)
-    except OSError as e:
-        raise ConfigError(f"cannot write {run_dir / 'config.toml'}: {e.strerror or e}") from None
+    write_run_config(run_dir, config)
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
@@ -323,10 +325,4 @@ def read_finished(run_dir: Path) -> dict[str, Any] | None:
 def mark_finished(run_dir: Path, epochs: int, early_stop: bool, test_success: float) -> None:
     """finished.json says the run is complete (a sweep skips it unless given more epochs)."""
     status = {"epochs": epochs, "early_stop": early_stop, "test_success": test_success}
-    path = run_dir / FINISHED
-    tmp = path.with_name(".finished.json.tmp")
-    try:
-        tmp.write_text(json.dumps(status), encoding="utf-8")
-        os.replace(tmp, path)
-    except OSError as e:
-        raise ConfigError(f"cannot write {path}: {e.strerror or e}") from None
+    write_text_atomic(run_dir / FINISHED, json.dumps(status))
