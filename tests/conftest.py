@@ -168,6 +168,11 @@ def run_copy(finished_run: Path, tmp_path: Path) -> Path:
     return copy
 
 
+def err_lines(capsys: pytest.CaptureFixture[str]) -> list[str]:
+    """The lines a command wrote to stderr so far."""
+    return capsys.readouterr().err.strip().splitlines()
+
+
 def run_main(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
     """``chac ARGV`` in this process (no interpreter to start: the fast lane's CLI tests): its exit
     status and what it wrote to stderr. argparse's own errors exit, as they do from the terminal."""

@@ -3,8 +3,11 @@ surfacing as AttributeError, KeyError, torch's state_dict errors or silent accep
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+import torch
 from conftest import tiny_args
 
 from chac import CHAC, HAC
@@ -89,3 +92,53 @@ def test_an_api_error_names_the_keyword_argument_not_the_flag(options, said):
 def test_load_names_the_keyword_argument_too(saved):
     with pytest.raises(ConfigError, match=r"^CHAC.load: batch_size must be positive, got 0$"):
         CHAC.load(saved[0], batch_size=0)
+
+
+# --- the Python API -------------------------------------------------------------------------------
+def _model(tmp_path: Path) -> CHAC:
+    return CHAC(eta=0.5, seed=0, run_dir=str(tmp_path / "m"), train_episodes=1, quiet=True)
+
+
+def _observation(model: CHAC, first: float | complex) -> dict[str, np.ndarray]:
+    obs, _ = model._trainer.env.reset(seed=0)
+    obs = {
+        k: np.asarray(v, dtype=np.complex128 if isinstance(first, complex) else np.float64)
+        for k, v in obs.items()
+    }
+    obs["observation"][0] = first
+    return obs
+
+
+def test_predict_refuses_a_value_beyond_float32_naming_the_argument(tmp_path):
+    model = _model(tmp_path)
+    with pytest.raises(
+        ConfigError, match=r"predict: observation\['observation'\] holds 1e\+308, beyond float32"
+    ):
+        model.predict(_observation(model, 1e308))
+    action, _ = model.predict(_observation(model, 1e30))  # finite in float32, beyond the space: as given
+    assert np.isfinite(action).all()
+    with pytest.raises(ConfigError, match=r"observation\['observation'\] must be real numbers"):
+        model.predict(_observation(model, 1 + 2j))
+
+
+def test_predict_never_returns_a_non_finite_action(tmp_path):
+    model = _model(tmp_path)
+    actors = [level.actor for level in model.hierarchy.levels]
+    saved = [{k: v.clone() for k, v in actor.state_dict().items()} for actor in actors]
+    generator = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for actor in actors:  # weights of +-1e30: the hidden layers overflow, and inf - inf is NaN
+            for p in actor.parameters():
+                p.copy_(torch.where(torch.rand(p.shape, generator=generator) < 0.5, 1e30, -1e30))
+    with pytest.raises(ConfigError, match=r"the action for observation\['observation'\] .* is not finite"):
+        model.predict(_observation(model, 0.5))
+    for actor, state in zip(actors, saved, strict=True):
+        actor.load_state_dict(state)
+    assert np.isfinite(model.predict(_observation(model, 0.5))[0]).all()  # the env starts afresh
+
+
+def test_save_to_a_directory_is_a_config_error(tmp_path):
+    model = _model(tmp_path)
+    for path in ("/", tmp_path):
+        with pytest.raises(ConfigError, match="save: path must name a file, not a directory"):
+            model.save(path)

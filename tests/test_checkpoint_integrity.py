@@ -1,16 +1,20 @@
-"""Checkpoints carry the SHA-256 of their payload: one changed byte is refused, never resumed from."""
+"""Checkpoints carry the SHA-256 of their payload: one changed byte is refused, never resumed from.
+So are a stripped checksum header, impossible counters, a file beyond the size bound, a FIFO, and
+(by eval) a config.toml that differs from the checkpoint's."""
 
 from __future__ import annotations
 
 import io
+import os
 import warnings
 
 import pytest
 import torch
-from conftest import tiny_args
+from conftest import err_lines, tiny_args
 
 from chac import CHAC
 from chac.cli import main
+from chac.config import ConfigError
 from chac.training import checkpoint
 from chac.training.checkpoint import CheckpointError
 
@@ -134,3 +138,104 @@ def test_a_kill_while_writing_latest_pt_of_epoch_1_restarts_cleanly(tmp_path, ca
         )
         assert main(again) == 0, capsys.readouterr().err
         assert (run / "finished.json").is_file() and (run / "checkpoints" / "latest.pt").is_file()
+
+
+# --- checkpoints ----------------------------------------------------------------------------------
+def test_a_stripped_checksum_header_is_refused_with_or_without_a_flipped_byte(run_copy, capsys):
+    latest, best = run_copy / "checkpoints" / "latest.pt", run_copy / "checkpoints" / "best.pt"
+    for path in (latest, best):
+        path.write_bytes(path.read_bytes()[checkpoint._HEADER :])  # the payload alone
+    _flip_middle_byte(latest)
+    assert main(["train", "--resume", str(run_copy), "--epochs", "2", "--quiet"]) == 2
+    err = err_lines(capsys)
+    assert len(err) == 1 and str(latest) in err[0] and "lost its checksum header" in err[0], err
+    assert main(["eval", str(run_copy), "--episodes", "1"]) == 2  # best.pt: stripped, not flipped
+    err = err_lines(capsys)
+    assert len(err) == 1 and str(best) in err[0] and "lost its checksum header" in err[0], err
+    with pytest.raises(CheckpointError, match="lost its checksum header"):
+        CHAC.load(best)
+
+
+IMPOSSIBLE = {
+    "episodes = -5": ("latest", {"episodes": -5}, "episodes (-5, not a count)"),
+    "env steps below episodes": ("latest", {"env_steps": 1}, "env_steps (1, fewer than"),
+    "fewer epochs than rows": ("latest", {"epoch": 0}, "epoch (0, but 1 history rows)"),
+    "a negative time": ("latest", {"elapsed": -1.0}, "elapsed time (-1.0 s)"),
+    "a best score of 7.5": ("latest", {"best_test_success": 7.5}, "best_test_success (7.5)"),
+    "episodes a float": ("latest", {"episodes": 3.5}, "episodes (3.5, not a count)"),
+    "best.pt's score of -1": ("best", {"test_success": -1.0}, "test_success (-1.0)"),
+}
+
+
+@pytest.mark.parametrize("case", list(IMPOSSIBLE))
+def test_impossible_counters_are_refused_in_one_line_naming_the_file(run_copy, capsys, case):
+    which, change, what = IMPOSSIBLE[case]
+    path = run_copy / "checkpoints" / f"{which}.pt"
+    checkpoint.save_atomic({**checkpoint.load(path), **change}, path)  # checksummed: only the value is wrong
+    command = (
+        ["train", "--resume", str(run_copy), "--epochs", "2", "--quiet"]
+        if which == "latest"
+        else ["eval", str(run_copy), "--episodes", "1"]
+    )
+    assert main(command) == 2
+    err = err_lines(capsys)
+    assert len(err) == 1 and f"checkpoint {path} holds an impossible {what}" in err[0], err
+    with pytest.raises(CheckpointError, match="holds an impossible"):
+        CHAC.load(path)
+
+
+def test_a_checkpoint_beyond_the_size_bound_is_refused_before_a_byte_is_read(run_copy, capsys, monkeypatch):
+    latest = run_copy / "checkpoints" / "latest.pt"
+    size = latest.stat().st_size
+    monkeypatch.setattr(checkpoint, "available_memory", lambda: size)  # the bound: half of it
+
+    def never(*args, **kwargs):
+        raise AssertionError("the checkpoint was read")
+
+    monkeypatch.setattr(checkpoint, "read_bytes", never)
+    monkeypatch.setattr(torch, "load", never)
+    assert main(["train", "--resume", str(run_copy), "--epochs", "2", "--quiet"]) == 2
+    err = err_lines(capsys)
+    assert err == [
+        f"chac train: error: checkpoint {latest} is {size:,} bytes, more than chac reads here "
+        f"({size // 2:,} bytes: half the memory available now)"
+    ]
+
+
+def test_a_huge_sparse_checkpoint_is_one_line_at_once(run_copy, capsys):
+    best = run_copy / "checkpoints" / "best.pt"
+    with open(best, "r+b") as f:
+        try:
+            f.truncate(2**42)  # 4 TiB of holes after its real bytes
+        except OSError:
+            pytest.skip("this file system holds no sparse file of 4 TiB")
+    assert main(["eval", str(run_copy), "--episodes", "1"]) == 2
+    err = err_lines(capsys)
+    assert len(err) == 1 and f"checkpoint {best} is {2**42:,} bytes, more than chac reads" in err[0]
+
+
+def test_a_fifo_checkpoint_is_called_one_not_missing(run_copy, capsys):
+    best = run_copy / "checkpoints" / "best.pt"
+    best.unlink()
+    os.mkfifo(best)
+    assert main(["eval", str(run_copy), "--episodes", "1"]) == 2  # at once, never blocked on the FIFO
+    assert err_lines(capsys) == [f"chac eval: error: checkpoint {best} is not a regular file"]
+    with pytest.raises(CheckpointError, match="is not a regular file"):
+        CHAC.load(best)
+    with pytest.raises(CheckpointError, match="no checkpoint at"):
+        CHAC.load(run_copy / "checkpoints" / "none.pt")
+
+
+# --- eval -----------------------------------------------------------------------------------------
+def test_eval_refuses_a_config_toml_that_differs_from_the_checkpoint(run_copy, capsys):
+    config = run_copy / "config.toml"
+    config.write_text(config.read_text().replace("seed = 0", "seed = 5"))
+    assert main(["eval", str(run_copy), "--episodes", "1"]) == 2
+    err = err_lines(capsys)
+    assert len(err) == 1 and "was made with seed = 0" in err[0] and "config.toml has 5" in err[0], err
+
+
+def test_checkpoint_errors_are_config_errors_for_the_api():
+    from chac.training.checkpoint import CheckpointError
+
+    assert issubclass(CheckpointError, ConfigError) and issubclass(CheckpointError, ValueError)

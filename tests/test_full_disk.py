@@ -1,5 +1,5 @@
-"""A full disk at start: one line and exit status 1 from train, eval --video and sweep, with no
-empty lock file or half-written video left behind."""
+"""A full disk: one line and exit status 1 from train, eval --video, sweep and plot, with no empty
+lock file, half-written video or figure left behind."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import tiny_args
+from conftest import err_lines, tiny_args
+from test_tooling import fake_run
 
 from chac.cli import main
 from chac.tools import evaluate
@@ -106,3 +107,28 @@ def test_commands_on_a_really_full_disk_are_one_line(tmp_path, full_disk, comman
         and not list(full_disk.glob(".v*"))
         and not list(full_disk.rglob("train.log"))  # a sweep: no run started, no empty log left
     )
+
+
+def test_eval_video_to_a_full_disk_is_one_line_before_any_episode(run_copy, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(evaluate, "open", _FullFile, raising=False)
+    video = tmp_path / "out" / "v.gif"
+    assert main(["eval", str(run_copy), "--episodes", "1", "--video", str(video)]) == 1
+    assert err_lines(capsys) == [f"chac eval: error: cannot write video {video}: No space left on device"]
+    assert list(video.parent.iterdir()) == []
+
+
+def test_a_plot_to_a_full_disk_is_one_line_and_leaves_no_file(tmp_path, capsys, monkeypatch):
+    import errno
+
+    from matplotlib.figure import Figure
+
+    def full(self, path, **kwargs):
+        Path(path).touch()
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    fake_run(tmp_path / "runs", "a", 1.0, 0, [0.1, 0.2])
+    monkeypatch.setattr(Figure, "savefig", full)
+    out = tmp_path / "out" / "c.pdf"
+    assert main(["plot", str(tmp_path / "runs"), "--out", str(out)]) == 1
+    assert capsys.readouterr().err.strip() == f"chac plot: error: cannot write {out}: No space left on device"
+    assert list(out.parent.iterdir()) == []

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import as_from_a_terminal, in_its_own_group, run_main, tiny_args
+from conftest import as_from_a_terminal, err_lines, in_its_own_group, run_main, tiny_args
 
 from chac.cli import main
 from chac.config import ConfigError
@@ -611,3 +611,19 @@ def test_a_saved_run_config_can_seed_a_sweep(tmp_path):
     )
     options, grid = load_sweep_file(path)
     assert options == {"env": "chac/PointFourRooms-v0", "epochs": 3} and grid == {}
+
+
+# --- sweep ----------------------------------------------------------------------------------------
+def test_a_sweep_refuses_a_network_too_large_before_any_worker(tmp_path, capsys, monkeypatch):
+    from chac.tools import sweep
+
+    def no_workers(*args, **kwargs):
+        raise AssertionError("a worker was started")
+
+    monkeypatch.setattr(sweep, "run_local", no_workers)
+    sweep_dir = tmp_path / "s"
+    args = ["sweep", "--sweep-dir", str(sweep_dir), "--eta", "1,0.5", "--seeds", "0", "--workers", "1"]
+    assert main([*args, *tiny_args(), "--hidden", "200000,200000", "--epochs", "1"]) == 2
+    err = err_lines(capsys)
+    assert len(err) == 1 and err[0].startswith("chac sweep: error: ") and "of memory" in err[0], err
+    assert "--hidden" in err[0] and not sweep_dir.exists()

@@ -1,4 +1,4 @@
-"""Round 3 of the red team: run and sweep directories do not mix, user paths are read safely, and
+"""User paths and names: run and sweep directories do not mix, user paths are read safely, and
 lists and names with empty items or control characters are refused in one line."""
 
 from __future__ import annotations
@@ -95,39 +95,3 @@ def test_a_config_nested_thousands_deep_is_one_line(tmp_path, capsys):
     assert capsys.readouterr().err.strip() == (
         f"chac train: error: config file {deep} nests its values too deeply to be a chac config"
     )
-
-
-def test_checkpoint_errors_are_config_errors_for_the_api():
-    from chac.config import ConfigError
-    from chac.training.checkpoint import CheckpointError
-
-    assert issubclass(CheckpointError, ConfigError) and issubclass(CheckpointError, ValueError)
-
-
-def test_a_plot_to_a_full_disk_is_one_line_and_leaves_no_file(tmp_path, capsys, monkeypatch):
-    import errno
-
-    from matplotlib.figure import Figure
-    from test_tooling import fake_run
-
-    def full(self, path, **kwargs):
-        Path(path).touch()
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    fake_run(tmp_path / "runs", "a", 1.0, 0, [0.1, 0.2])
-    monkeypatch.setattr(Figure, "savefig", full)
-    out = tmp_path / "out" / "c.pdf"
-    assert main(["plot", str(tmp_path / "runs"), "--out", str(out)]) == 1
-    assert capsys.readouterr().err.strip() == f"chac plot: error: cannot write {out}: No space left on device"
-    assert list(out.parent.iterdir()) == []
-
-
-def test_report_skips_a_run_whose_config_holds_an_impossible_value(tmp_path, capsys):
-    from test_tooling import fake_run
-
-    fake_run(tmp_path, "good", 1.0, 0, [0.1])
-    bad = fake_run(tmp_path, "bad", 0.5, 1, [0.1])
-    (bad / "config.toml").write_text('chac_version = "0"\n[train]\nenv = "E"\neta = "half"\nseed = 1\n')
-    assert main(["report", str(tmp_path)]) == 0
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"chac: skipping {bad}: its config.toml holds no valid")
