@@ -118,13 +118,11 @@ def test_eval_video_to_a_full_disk_is_one_line_before_any_episode(run_copy, tmp_
 
 
 def test_a_plot_to_a_full_disk_is_one_line_and_leaves_no_file(tmp_path, capsys, monkeypatch):
-    import errno
-
     from matplotlib.figure import Figure
 
     def full(self, path, **kwargs):
         Path(path).touch()
-        raise OSError(errno.ENOSPC, "No space left on device")
+        _no_space()
 
     fake_run(tmp_path / "runs", "a", 1.0, 0, [0.1, 0.2])
     monkeypatch.setattr(Figure, "savefig", full)

@@ -613,7 +613,6 @@ def test_a_saved_run_config_can_seed_a_sweep(tmp_path):
     assert options == {"env": "chac/PointFourRooms-v0", "epochs": 3} and grid == {}
 
 
-# --- sweep ----------------------------------------------------------------------------------------
 def test_a_sweep_refuses_a_network_too_large_before_any_worker(tmp_path, capsys, monkeypatch):
     from chac.tools import sweep
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import json
 import math
 import tomllib
@@ -12,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import run_main
+from conftest import run_main, tiny_args
 
 from chac.cli import main
 from chac.config import TrainConfig
@@ -410,10 +411,6 @@ def test_eval_fps_sets_the_videos_frame_rate(tiny_run, tmp_path, capsys):
 def test_a_full_disk_at_finished_json_is_one_line_exit_1_and_leaves_no_temporary_file(
     tmp_path, capsys, monkeypatch
 ):
-    import errno
-
-    from conftest import tiny_args
-
     real_write_text = Path.write_text
 
     def full_at_finished(self, text, *args, **kwargs):

@@ -63,10 +63,8 @@ def test_lists_with_an_empty_item_and_names_with_control_characters_are_refused(
     assert not (tmp_path / "s").exists()
 
 
-def test_a_sweep_dir_that_is_a_run_or_not_a_sweeps_is_refused(tmp_path, capsys):
-    run = tmp_path / "run"
-    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *tiny_args()]) == 0
-    capsys.readouterr()
+def test_a_sweep_dir_that_is_a_run_or_not_a_sweeps_is_refused(run_copy, capsys):
+    run = run_copy
     for where in (run, Path("/")):
         assert main(["sweep", "--sweep-dir", str(where), "--eta", "1", "--seeds", "0", *tiny_args()]) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -74,15 +72,12 @@ def test_a_sweep_dir_that_is_a_run_or_not_a_sweeps_is_refused(tmp_path, capsys):
     assert not list(run.glob("chac-*"))
 
 
-def test_resume_refuses_a_progress_csv_that_is_a_fifo_or_a_link(tmp_path, capsys):
-    run = tmp_path / "run"
-    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *tiny_args()]) == 0
-    progress = run / "progress.csv"
+def test_resume_refuses_a_progress_csv_that_is_a_fifo_or_a_link(run_copy, capsys):
+    progress = run_copy / "progress.csv"
     saved = progress.read_text()
     progress.unlink()
     progress.symlink_to("/dev/null")
-    capsys.readouterr()
-    assert main(["train", "--resume", str(run), "--epochs", "2"]) == 2
+    assert main(["train", "--resume", str(run_copy), "--epochs", "2"]) == 2
     assert "progress.csv is not a regular file" in capsys.readouterr().err
     progress.unlink()
     progress.write_text(saved)

@@ -31,7 +31,7 @@ from chac.config import ConfigError, TrainConfig, coerce, field_docs, resolve
 from chac.envs.presets import preset_for
 from chac.errors import TrainingInterrupted
 from chac.training import checkpoint
-from chac.training.run_dir import update_run_config
+from chac.training.run_dir import write_run_config
 from chac.training.trainer import Trainer
 
 EnvLike = str | gym.Env | Callable[[], gym.Env]
@@ -387,7 +387,7 @@ class CHAC:
         if target is not None and not stopped_in_epoch and t.config.epochs != t.epoch and t.run_dir:
             # config.toml says the epochs the run reached, not the bound it was started with.
             t.config = dataclasses.replace(t.config, epochs=t.epoch)
-            update_run_config(t.run_dir, t.config)
+            write_run_config(t.run_dir, t.config)
         for hook in hooks:
             hook.on_training_end()
         return self

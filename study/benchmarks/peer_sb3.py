@@ -56,6 +56,7 @@ def sb3_worker(env_id: str, horizon: int, episodes: int, seed: int, threads: int
     import numpy as np
     import torch
     from stable_baselines3 import DDPG, HerReplayBuffer
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
 
     from chac.envs import make_env
@@ -85,6 +86,8 @@ def sb3_worker(env_id: str, horizon: int, episodes: int, seed: int, threads: int
         device="cpu",
         verbose=0,
     )
+    # A logger of its own: SB3's default one makes a directory in the temp folder at every learn().
+    model.set_logger(Logger(folder=None, output_formats=[]))
     model.learn(2 * horizon)
     steps, first = model.num_timesteps, model._episode_num
     start = time.perf_counter()

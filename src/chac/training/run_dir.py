@@ -58,7 +58,8 @@ def git_commit() -> str:
 
 
 def write_run_config(run_dir: Path, config: TrainConfig) -> None:
-    """config.toml: the effective configuration, written atomically (temporary file, rename)."""
+    """config.toml: the effective configuration, written atomically (temporary file, rename).
+    A resumed run given more or fewer epochs rewrites it, so that it says the epochs it is meant to reach."""
     saved = {"chac_version": __version__, "git_commit": git_commit(), "train": config.to_dict()}
     write_text_atomic(run_dir / "config.toml", tomli_w.dumps(saved))
 
@@ -74,12 +75,6 @@ def write_text_atomic(path: Path, text: str) -> None:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise RunFault(f"cannot write {path}: {e.strerror or e}") from None
-
-
-def update_run_config(run_dir: Path, config: TrainConfig) -> None:
-    """Rewrite config.toml of a resumed run given more epochs, so that it stays true: it says how
-    many epochs the run is now meant to reach."""
-    write_run_config(run_dir, config)
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:

@@ -267,7 +267,7 @@ class Trainer:
                         f"--epochs {epochs} would train nothing; start a new run to train further"
                     )
                 if config.epochs != planned_epochs:
-                    chac.training.run_dir.update_run_config(run_dir, config)
+                    chac.training.run_dir.write_run_config(run_dir, config)
             trainer._lock = lock
             return trainer
         except BaseException:
