@@ -116,6 +116,28 @@ def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig, t
     assert rows(cut) == twelve_epochs_of_one
 
 
+@pytest.mark.parametrize("epochs, interrupted", [(2, True), (1, False)])
+def test_a_stop_during_the_test_episodes_waits_for_them(tmp_path, capfd, monkeypatch, epochs, interrupted):
+    """A SIGTERM during epoch 1's test episodes lets them end. Before the last epoch the run then
+    stops with that epoch's checkpoint (130); in the last epoch the run is finished (0), and says so."""
+    from chac.training.trainer import Trainer
+
+    run_tests = Trainer.test_episodes
+
+    def signalled_tests(self, epoch, n):
+        signal.raise_signal(signal.SIGTERM)
+        return run_tests(self, epoch, n)
+
+    monkeypatch.setattr(Trainer, "test_episodes", signalled_tests)
+    run = tmp_path / "run"
+    code = main(["train", "--run-dir", str(run), "--epochs", str(epochs), "--quiet", *tiny_args()])
+    err = capfd.readouterr().err.strip().splitlines()
+    assert (code, len(rows(run))) == (130 if interrupted else 0, 1), err
+    assert (run / "finished.json").exists() is not interrupted
+    assert err[0].startswith("chac: stopping after this episode") and len(err) == 2, err
+    assert ("--resume" in err[1]) is interrupted and ("finished before the stop" in err[1]) is not interrupted
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="POSIX")
 def test_sigusr1_prints_the_stacks_and_the_run_goes_on(tmp_path):

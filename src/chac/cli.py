@@ -375,6 +375,9 @@ def _train(args: argparse.Namespace) -> int:
             f"final test success {last['test/success']:.2f}",
             flush=True,
         )
+    if trainer.stop_requested:
+        # The handler said it would stop with a checkpoint; say why it did not need to.
+        print("chac train: finished before the stop: it came during the last epoch's tests", file=sys.stderr)
     return 0
 
 

@@ -307,6 +307,12 @@ class Trainer:
         self.elapsed += time.perf_counter() - started
         return epoch_row(epoch, self.episodes, self.env_steps, self.elapsed, c.levels, stats)
 
+    @property
+    def stop_requested(self) -> bool:
+        """Whether a stop was asked for. A stop asked during the last epoch's test episodes (or
+        those of the epoch that reaches the early stop) does not interrupt: the run finishes."""
+        return self._stop_requested
+
     def request_stop(self) -> None:
         """Ask the run to stop: a checkpoint at the next episode boundary, then
         :class:`TrainingInterrupted` (what the first SIGINT/SIGTERM/SIGHUP does; callable from any thread)."""
