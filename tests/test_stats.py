@@ -170,3 +170,13 @@ def test_report_verdict_errors_are_one_line(tmp_path, capsys):
     assert "| baseline final" in capsys.readouterr().out.replace(
         "seeds (baseline, other) | baseline", "| baseline"
     )
+
+
+def test_a_decided_interval_never_prints_a_bound_of_zero():
+    from chac.tools.results import difference_cell
+
+    decided = Interval(low=0.0044, high=0.89, kind="ci")
+    assert decided.sign == 1
+    assert difference_cell(0.45, decided) == "+0.45, 95% CI +0.004 to +0.89"
+    assert difference_cell(0.0, Interval(low=0.0, high=0.24, kind="ci")) == "0.00, 95% CI 0.00 to +0.24"
+    assert difference_cell(-0.05, Interval(-0.12, 0.04, "pairs")) == "-0.05, seed pairs -0.12 to +0.04"

@@ -403,10 +403,18 @@ def _signed(value: float) -> str:
     return f"{value:+.2f}".replace("+0.00", "0.00").replace("-0.00", "0.00")
 
 
+def _bound(value: float) -> str:
+    """An interval's bound: two decimals, or three where two would print a nonzero bound as 0.00,
+    so that an interval that excludes 0 (a decided verdict) never reads as one that touches it."""
+    if value != 0 and round(value, 2) == 0:
+        return f"{value:+.3f}"
+    return _signed(value)
+
+
 def difference_cell(difference: float, interval: Interval) -> str:
     """``+0.27, 95% CI -0.23 to +0.57``, or the range over pairs of seeds under 5 seeds."""
     kind = "95% CI" if interval.kind == "ci" else "seed pairs"
-    return f"{_signed(difference)}, {kind} {_signed(interval.low)} to {_signed(interval.high)}"
+    return f"{_signed(difference)}, {kind} {_bound(interval.low)} to {_bound(interval.high)}"
 
 
 def verdict_table(rows: list[VerdictRow], baseline: str = "HAC", treatment: str = "CHAC") -> str:
