@@ -30,6 +30,7 @@ from chac.cli import main
 from chac.envs.point_four_rooms import PointFourRoomsEnv
 from chac.training import checkpoint
 from chac.training.stop_signals import outlive_the_terminal
+from chac.training.trainer import Trainer
 
 TINY = tiny_args(train_episodes=8, hidden="16,16", forward_model_hidden=16)
 
@@ -120,8 +121,6 @@ def test_a_stop_is_honoured_with_one_training_episode_per_epoch(tmp_path, sig, t
 def test_a_stop_during_the_test_episodes_waits_for_them(tmp_path, capfd, monkeypatch, epochs, interrupted):
     """A SIGTERM during epoch 1's test episodes lets them end. Before the last epoch the run then
     stops with that epoch's checkpoint (130); in the last epoch the run is finished (0), and says so."""
-    from chac.training.trainer import Trainer
-
     run_tests = Trainer.test_episodes
 
     def signalled_tests(self, epoch, n):
@@ -503,7 +502,6 @@ def test_a_config_that_leaves_out_the_envs_preset_is_refused():
     """TrainConfig(env=X) alone would train X with the point task's schedule (the preset skipped)."""
     from chac.config import TrainConfig, check_preset_applied, resolve
     from chac.errors import ConfigError
-    from chac.training.trainer import Trainer
 
     with pytest.raises(ConfigError, match="leaves out the env's preset"):
         Trainer(TrainConfig(env="chac/UR5Reacher-v1"))  # its preset: 3 levels x 10

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from chac.cli import main
-from chac.tools.results import Arm, Run, VerdictRow, at_budget, curve, verdict_table
+from chac.tools.results import Arm, Run, VerdictRow, at_budget, curve, difference_cell, verdict_table
 from chac.tools.stats import (
     POWER_GRID,
     Interval,
@@ -173,8 +173,6 @@ def test_report_verdict_errors_are_one_line(tmp_path, capsys):
 
 
 def test_a_decided_interval_never_prints_a_bound_of_zero():
-    from chac.tools.results import difference_cell
-
     decided = Interval(low=0.0044, high=0.89, kind="ci")
     assert decided.sign == 1
     assert difference_cell(0.45, decided) == "+0.45, 95% CI +0.004 to +0.89"

@@ -64,12 +64,11 @@ def test_lists_with_an_empty_item_and_names_with_control_characters_are_refused(
 
 
 def test_a_sweep_dir_that_is_a_run_or_not_a_sweeps_is_refused(run_copy, capsys):
-    run = run_copy
-    for where in (run, Path("/")):
+    for where in (run_copy, Path("/")):
         assert main(["sweep", "--sweep-dir", str(where), "--eta", "1", "--seeds", "0", *tiny_args()]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"--sweep-dir {where} is neither empty nor a sweep's" in err[0]
-    assert not list(run.glob("chac-*"))
+    assert not list(run_copy.glob("chac-*"))
 
 
 def test_resume_refuses_a_progress_csv_that_is_a_fifo_or_a_link(run_copy, capsys):

@@ -377,7 +377,7 @@ def _train(args: argparse.Namespace) -> int:
         )
     if trainer.stop_requested:
         # The handler said it would stop with a checkpoint; say why it did not need to.
-        print("chac train: finished before the stop: it came during the last epoch's tests", file=sys.stderr)
+        print("chac train: finished before the stop: it came during the final epoch's tests", file=sys.stderr)
     return 0
 
 
