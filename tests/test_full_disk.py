@@ -3,13 +3,16 @@ lock file, half-written video or figure left behind."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import err_lines, tiny_args
 from test_tooling import fake_run
@@ -51,16 +54,19 @@ class _FullFile:
 
 def test_a_gif_to_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
     frames = [evaluate.np.zeros((8, 8, 3), dtype=evaluate.np.uint8)] * 3
-    monkeypatch.setattr(evaluate, "open", _FullFile, raising=False)
+    video = evaluate.VideoFile(tmp_path / "v.gif", fps=5, most_frames=len(frames))
+    for frame in frames:
+        video.append(frame)
+    monkeypatch.setattr(evaluate, "open", _FullFile, raising=False)  # the disk fills while encoding
     with pytest.raises(evaluate.RunFault, match="cannot write video .*v.gif: No space left on device"):
-        evaluate.write_video(frames, tmp_path / "v.gif", fps=5)
+        video.close()
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.fixture
-def full_disk(tmp_path):
-    """A 256 KiB tmpfs filled to the last byte (needs the rights to mount; skipped elsewhere)."""
-    mount = tmp_path / "full"
+@contextlib.contextmanager
+def _small_tmpfs(mount: Path, room: int | None):
+    """A 256 KiB tmpfs at ``mount`` with ``room`` bytes left (None: none), unmounted after; the
+    test is skipped where it cannot be mounted."""
     mount.mkdir()
     if (
         shutil.which("mount") is None
@@ -72,8 +78,12 @@ def full_disk(tmp_path):
     try:
         fd = os.open(mount / "fill", os.O_WRONLY | os.O_CREAT)
         try:
-            while os.write(fd, b"\0" * 4096):
-                pass
+            if room is None:
+                while os.write(fd, b"\0" * 4096):
+                    pass
+            else:
+                st = os.statvfs(mount)
+                os.write(fd, b"\0" * (st.f_bavail * st.f_frsize - room))
         except OSError:
             pass  # full
         finally:
@@ -81,6 +91,13 @@ def full_disk(tmp_path):
         yield mount
     finally:
         subprocess.run(["umount", str(mount)], capture_output=True)
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 256 KiB tmpfs filled to the last byte (needs the rights to mount; skipped elsewhere)."""
+    with _small_tmpfs(tmp_path / "full", room=None) as mount:
+        yield mount
 
 
 @pytest.mark.slow
@@ -115,6 +132,78 @@ def test_eval_video_to_a_full_disk_is_one_line_before_any_episode(run_copy, tmp_
     assert main(["eval", str(run_copy), "--episodes", "1", "--video", str(video)]) == 1
     assert err_lines(capsys) == [f"chac eval: error: cannot write video {video}: No space left on device"]
     assert list(video.parent.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_an_mp4_that_fills_the_disk_while_recording_is_one_line_and_leaves_nothing(tmp_path):
+    # 80 KiB of room passes the write probe; 2,600 frames of the point task take about 150 KiB.
+    run = tmp_path / "run"
+    assert main(["train", "--run-dir", str(run), "--epochs", "1", "--quiet", *tiny_args()]) == 0
+    with _small_tmpfs(tmp_path / "small", room=80 * 1024) as mount:
+        video = mount / "v.mp4"
+        args = ["eval", str(run), "--checkpoint", "latest", "--episodes", "100", "--video", str(video)]
+        done = subprocess.run([sys.executable, "-m", "chac.cli", *args], capture_output=True, text=True)
+        assert done.returncode == 1, done.stderr  # before: exit 0 and an .mp4 cut short, unplayable
+        assert (
+            done.stderr.splitlines()[-1]
+            == f"chac eval: error: cannot write video {video}: No space left on device"
+        )
+        assert "Traceback" not in done.stderr
+        assert sorted(p.name for p in mount.iterdir()) == ["fill"]
+
+
+def test_a_disk_that_fills_while_recording_stops_the_episodes_there(run_copy, tmp_path, capsys, monkeypatch):
+    calls = iter(range(10**6))
+    monkeypatch.setattr(evaluate, "_free_bytes", lambda folder: 2**30 if next(calls) < 30 else 0)
+    video = tmp_path / "out" / "v.mp4"
+    assert main(["eval", str(run_copy), "--episodes", "3", "--video", str(video)]) == 1
+    err = err_lines(capsys)
+    assert err[-1] == f"chac eval: error: cannot write video {video}: No space left on device"
+    assert not any(line.startswith("video: episode 3/3") for line in err)  # not rendered in vain
+    assert list(video.parent.iterdir()) == []
+
+
+def test_an_mp4_that_ffmpeg_leaves_unfinished_is_an_error_not_a_video(
+    run_copy, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setattr(evaluate, "_frames_in", lambda video: None)  # as an .mp4 without its index
+    video = tmp_path / "v.mp4"
+    assert main(["eval", str(run_copy), "--episodes", "1", "--video", str(video)]) == 1
+    err = err_lines(capsys)
+    assert re.fullmatch(
+        rf"chac eval: error: cannot write video {video}: ffmpeg wrote 0 of its \d+ frames", err[-1]
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_an_mp4_is_written_as_it_goes_and_holds_every_frame(tmp_path):
+    import imageio.v3 as iio
+
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (32, 48, 3), dtype=np.uint8) for _ in range(40)]
+    video = evaluate.VideoFile(tmp_path / "v.mp4", fps=10, most_frames=40)
+    for frame in frames:
+        video.append(frame)
+    assert video.frames == []  # none kept in memory
+    assert video.close() == tmp_path / "v.mp4"
+    assert iio.imread(tmp_path / "v.mp4").shape == (40, 32, 48, 3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]
+
+
+def test_a_gif_that_would_not_fit_in_memory_is_refused_at_its_first_frame(
+    run_copy, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setattr(evaluate, "available_memory", lambda: 2**20)
+    video = tmp_path / "v.gif"
+    assert main(["eval", str(run_copy), "--episodes", "2", "--video", str(video)]) == 2
+    err = err_lines(capsys)
+    assert re.fullmatch(
+        r"chac eval: error: a GIF of up to [\d,]+ frames needs up to \d+\.\d GiB of memory and 0\.0 GiB "
+        r"is available; record an \.mp4 \(written as it goes\) or fewer --episodes",
+        err[-1],
+    )
+    assert not any(line.startswith("video: episode") for line in err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
 def test_a_plot_to_a_full_disk_is_one_line_and_leaves_no_file(tmp_path, capsys, monkeypatch):

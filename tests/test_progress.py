@@ -139,4 +139,4 @@ def test_eval_video_prints_progress_with_time_left(tmp_path, capsys, monkeypatch
         re.fullmatch(r"video: episode 1/2 (reached|missed) the goal .*, about .+ left", line)
         for line in lines
     )
-    assert re.fullmatch(r"video: writing \d+ frames to .*v\.gif", lines[-1])
+    assert re.fullmatch(r"video: encoding \d+ frames to .*v\.gif", lines[-1])

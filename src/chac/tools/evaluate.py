@@ -6,7 +6,8 @@ import contextlib
 import dataclasses
 import errno
 import os
-import shutil
+import re
+import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from chac.training import checkpoint
 from chac.training.build import build_hierarchy
 from chac.training.devices import resolve_device
 from chac.training.progress import format_duration
+from chac.training.resources import available_memory
 from chac.training.run_dir import check_compatible, check_finite_weights, checkpoint_fits, load_run_config
 from chac.training.seeding import test_seed
 
@@ -69,7 +71,7 @@ def evaluate(
     seed = config.seed if seed is None else seed
 
     if video:
-        check_video_path(Path(video))  # before minutes of rendering, not after
+        check_video_path(Path(video))  # before the checkpoint loads and the renderer starts
     torch.set_num_threads(config.threads)
     env, spec = make_hac_env(config, render_mode="rgb_array" if video else None)
     rng = np.random.default_rng(seed)
@@ -79,33 +81,35 @@ def evaluate(
             level.load_state_dict(level_state, policy_only=True)
     check_finite_weights(hierarchy, run_dir, f"{which}.pt")
 
-    frames: list[np.ndarray] = []
     base = env.unwrapped
     # Rendering is slow (an Ant episode of 729 steps takes minutes in software): show it moving.
     progress = VideoProgress(episodes, hierarchy.max_steps + 1)
+    recording = (
+        VideoFile(Path(video), fps, most_frames=episodes * (hierarchy.max_steps + 1)) if video else None
+    )
 
     def record() -> None:
         if hasattr(base, "subgoals"):
             base.subgoals = [np.array(g) for g in hierarchy.goals[:-1]]
-        frames.append(env.render())
+        recording.append(env.render())
         progress.frame()
 
     successes = []
-    for j in range(episodes):
-        obs, _ = env.reset(seed=test_seed(seed, epoch) if j == 0 else None)
-        if video:
-            hierarchy.goals = [np.asarray(obs["desired_goal"])]  # markers before the first action
-            record()
-        result = hierarchy.run_episode(env, obs, train=False, on_step=record if video else None)
-        successes.append(result.success)
-        if video:
-            progress.episode_done(result.success, result.steps)
-    env.close()
-
-    written = None
-    if video:
-        _say(f"video: writing {len(frames)} frames to {video}")
-        written = write_video(frames, Path(video), fps)
+    try:
+        for j in range(episodes):
+            obs, _ = env.reset(seed=test_seed(seed, epoch) if j == 0 else None)
+            if recording:
+                hierarchy.goals = [np.asarray(obs["desired_goal"])]  # markers before the first action
+                record()
+            result = hierarchy.run_episode(env, obs, train=False, on_step=record if recording else None)
+            successes.append(result.success)
+            if recording:
+                progress.episode_done(result.success, result.steps)
+        written = recording.close() if recording else None
+    finally:
+        if recording:
+            recording.discard()  # a no-op once closed; otherwise no half-written video is left
+        env.close()
     return EvalResult(float(np.mean(successes)), episodes, epoch, recorded, written)
 
 
@@ -186,6 +190,24 @@ VIDEO_PROBE = 64 * 1024
 """Bytes written (and removed) to check that a video can be written before the episodes run."""
 
 
+def _free_bytes(folder: Path) -> int:
+    st = os.statvfs(folder)
+    return st.f_bavail * st.f_frsize
+
+
+def _frames_in(video: Path) -> int | None:
+    """The frames of a finished .mp4, counted by ffmpeg from its index without decoding; None if
+    ffmpeg cannot read it (an .mp4 that was cut short has no index)."""
+    import imageio_ffmpeg
+
+    command = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-v", "error", "-stats", "-i", str(video)]
+    done = subprocess.run(
+        [*command, "-map", "0:v:0", "-c", "copy", "-f", "null", "-"], capture_output=True, text=True
+    )
+    counts = re.findall(r"frame=\s*(\d+)", done.stderr)
+    return int(counts[-1]) if done.returncode == 0 and counts else None
+
+
 def check_video_path(path: Path) -> None:
     """A one-line error now if ``path`` cannot be a video file (ffmpeg would otherwise fail after
     the episodes, printing its own lines)."""
@@ -215,38 +237,111 @@ def check_video_path(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
-def write_video(frames: list[np.ndarray], path: Path, fps: int) -> Path:
-    """Frames to .mp4 (ffmpeg, bundled by imageio-ffmpeg) or .gif."""
-    import imageio.v2 as imageio
+class VideoFile:
+    """A video written while its frames come, to a file beside ``path`` that :meth:`close` renames.
 
-    check_video_path(path)  # it also makes the folder
-    # Written beside, then renamed: a full disk or a failing encoder leaves no half-written video.
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-    try:
-        if path.suffix.lower() == ".gif":
-            # Encoded in memory: imageio's GIF writer retries a failed flush when it is collected,
-            # printing a traceback after the error was reported.
-            import imageio.v3 as iio
+    An .mp4's frames go to ffmpeg (bundled by imageio-ffmpeg) one at a time, so memory stays flat
+    however long the recording, and a disk that fills is reported at the frame it fills, not after
+    the last episode. A .gif's frames are kept and encoded at :meth:`close` (imageio's GIF writer
+    retries a failed flush when it is collected, printing a traceback after the error was
+    reported), so a GIF that could not fit in memory is refused at its first frame.
+    """
 
-            encoded = iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=1000 / fps, loop=0)
-            with open(tmp, "wb") as f:
-                f.write(encoded)
-        else:
-            # ffmpeg's own log stays quiet: a failure is reported in one line below.
-            options = {"codec": "libx264", "macro_block_size": 1, "ffmpeg_log_level": "quiet"}
-            with imageio.get_writer(tmp, fps=fps, **options) as writer:
-                for frame in frames:
-                    writer.append_data(frame)
-        os.replace(tmp, path)
-    except Exception as e:  # OSError from the file, RuntimeError/BrokenPipeError from ffmpeg
+    def __init__(self, path: Path, fps: int, most_frames: int):
+        check_video_path(path)  # it also makes the folder
+        self.path, self.fps, self.most_frames = path, fps, most_frames
+        self.tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
+        self.frames: list[np.ndarray] = []
+        """A GIF's frames so far."""
+        self.count = 0
+        self._writer = None
+        self._closed = False
+
+    @property
+    def is_gif(self) -> bool:
+        return self.path.suffix.lower() == ".gif"
+
+    def append(self, frame: np.ndarray) -> None:
+        try:
+            if self.is_gif:
+                if not self.frames:
+                    self._check_gif_fits(frame)
+                self.frames.append(frame)
+            else:
+                if self._writer is None:
+                    import imageio.v2 as imageio
+
+                    # ffmpeg's own log stays quiet: a failure is reported in one line.
+                    options = {"codec": "libx264", "macro_block_size": 1, "ffmpeg_log_level": "quiet"}
+                    self._writer = imageio.get_writer(self.tmp, fps=self.fps, **options)
+                self._writer.append_data(frame)
+                # ffmpeg goes on taking frames after its writes fail: a full disk is noticed here.
+                if _free_bytes(self.tmp.parent) < VIDEO_PROBE:
+                    raise OSError(errno.ENOSPC, "No space left on device")
+        except Exception as e:  # OSError from the file, RuntimeError/BrokenPipeError from ffmpeg
+            raise self._fault(e) from None
+        self.count += 1
+
+    def _check_gif_fits(self, frame: np.ndarray) -> None:
+        # Every frame kept, and once more stacked for the encoder.
+        need = 2 * frame.nbytes * self.most_frames
+        available = available_memory()
+        if available is not None and need > available // 2:
+            raise ConfigError(
+                f"a GIF of up to {self.most_frames:,} frames needs up to {need / 2**30:,.1f} GiB of memory "
+                f"and {available / 2**30:,.1f} GiB is available; record an .mp4 (written as it goes) "
+                "or fewer --episodes"
+            )
+
+    def close(self) -> Path:
+        """Finish the encoding and put the video in its place."""
+        _say(f"video: {'encoding' if self.is_gif else 'finishing'} {self.count} frames to {self.path}")
+        try:
+            if self.is_gif:
+                import imageio.v3 as iio
+
+                encoded = iio.imwrite(
+                    "<bytes>", np.stack(self.frames), extension=".gif", duration=1000 / self.fps, loop=0
+                )
+                self.frames.clear()
+                with open(self.tmp, "wb") as f:
+                    f.write(encoded)
+            elif self._writer is not None:
+                writer, self._writer = self._writer, None
+                writer.close()
+                # ffmpeg's exit status is not passed on: a file it could not finish is caught here.
+                written = _frames_in(self.tmp)
+                if written != self.count:
+                    raise RuntimeError(f"ffmpeg wrote {written or 0} of its {self.count} frames")
+            os.replace(self.tmp, self.path)
+        except Exception as e:
+            raise self._fault(e) from None
+        self._closed = True
+        return self.path
+
+    def discard(self) -> None:
+        """Stop the encoder and remove the unfinished file (nothing once :meth:`close` succeeded)."""
+        if self._closed:
+            return
+        self.frames.clear()
+        if self._writer is not None:
+            writer, self._writer = self._writer, None
+            with contextlib.suppress(Exception):
+                writer.close()
         with contextlib.suppress(OSError):
-            tmp.unlink()
+            self.tmp.unlink()
+
+    def _fault(self, e: Exception) -> Exception:
+        """The one-line error for a failure to write, after removing what was written."""
+        if isinstance(e, ConfigError):
+            return e
         reason = (e.strerror if isinstance(e, OSError) else None) or str(e).splitlines()[0][:160]
-        full = getattr(e, "errno", None) == errno.ENOSPC or "No space left" in str(e)
-        if isinstance(e, BrokenPipeError) or "Broken pipe" in str(e):  # ffmpeg died, e.g. of a full disk
+        full = getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or "No space left" in str(e)
+        # ffmpeg died or left its file unfinished: of a full disk, if the disk is (before the removal)
+        if isinstance(e, (BrokenPipeError, RuntimeError)) or "Broken pipe" in str(e):
             with contextlib.suppress(OSError):
-                full = full or shutil.disk_usage(path.parent).free < 2**16
+                full = full or _free_bytes(self.path.parent) < VIDEO_PROBE
+        self.discard()
         if full:
             reason = "No space left on device"
-        raise RunFault(f"cannot write video {path}: {reason}") from None
-    return path
+        return RunFault(f"cannot write video {self.path}: {reason}")
