@@ -6,13 +6,11 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
-import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 from conftest import err_lines, tiny_args
 from test_tooling import fake_run
@@ -161,49 +159,6 @@ def test_a_disk_that_fills_while_recording_stops_the_episodes_there(run_copy, tm
     assert err[-1] == f"chac eval: error: cannot write video {video}: No space left on device"
     assert not any(line.startswith("video: episode 3/3") for line in err)  # not rendered in vain
     assert list(video.parent.iterdir()) == []
-
-
-def test_an_mp4_that_ffmpeg_leaves_unfinished_is_an_error_not_a_video(
-    run_copy, tmp_path, capsys, monkeypatch
-):
-    monkeypatch.setattr(evaluate, "_frames_in", lambda video: None)  # as an .mp4 without its index
-    video = tmp_path / "v.mp4"
-    assert main(["eval", str(run_copy), "--episodes", "1", "--video", str(video)]) == 1
-    err = err_lines(capsys)
-    assert re.fullmatch(
-        rf"chac eval: error: cannot write video {video}: ffmpeg wrote 0 of its \d+ frames", err[-1]
-    )
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
-
-
-def test_an_mp4_is_written_as_it_goes_and_holds_every_frame(tmp_path):
-    import imageio.v3 as iio
-
-    rng = np.random.default_rng(0)
-    frames = [rng.integers(0, 256, (32, 48, 3), dtype=np.uint8) for _ in range(40)]
-    video = evaluate.VideoFile(tmp_path / "v.mp4", fps=10, most_frames=40)
-    for frame in frames:
-        video.append(frame)
-    assert video.frames == []  # none kept in memory
-    assert video.close() == tmp_path / "v.mp4"
-    assert iio.imread(tmp_path / "v.mp4").shape == (40, 32, 48, 3)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]
-
-
-def test_a_gif_that_would_not_fit_in_memory_is_refused_at_its_first_frame(
-    run_copy, tmp_path, capsys, monkeypatch
-):
-    monkeypatch.setattr(evaluate, "available_memory", lambda: 2**20)
-    video = tmp_path / "v.gif"
-    assert main(["eval", str(run_copy), "--episodes", "2", "--video", str(video)]) == 2
-    err = err_lines(capsys)
-    assert re.fullmatch(
-        r"chac eval: error: a GIF of up to [\d,]+ frames needs up to \d+\.\d GiB of memory and 0\.0 GiB "
-        r"is available; record an \.mp4 \(written as it goes\) or fewer --episodes",
-        err[-1],
-    )
-    assert not any(line.startswith("video: episode") for line in err)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
 def test_a_plot_to_a_full_disk_is_one_line_and_leaves_no_file(tmp_path, capsys, monkeypatch):

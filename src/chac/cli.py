@@ -192,7 +192,12 @@ def build_parser(env: str = TrainConfig.env) -> argparse.ArgumentParser:
         help="record the episodes to OUT (.mp4 or .gif) with goal and subgoal markers",
     )
     ev.add_argument("--device", default="cpu", help="torch device [default: cpu]")
-    ev.add_argument("--fps", type=int, default=25, help="frames per second of the video [default: 25]")
+    ev.add_argument(
+        "--fps",
+        type=int,
+        default=25,
+        help="frames per second of the video, 1 to 240 (a GIF: to 50) [default: 25]",
+    )
 
     plot = sub.add_parser(
         "plot",

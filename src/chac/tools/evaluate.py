@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import errno
+import io
 import os
 import re
 import subprocess
@@ -70,8 +71,8 @@ def evaluate(
         raise ConfigError(f"--episodes must be positive, got {episodes}")
     seed = config.seed if seed is None else seed
 
-    if video:
-        check_video_path(Path(video))  # before the checkpoint loads and the renderer starts
+    # The video's place is checked before the env and its renderer start, not after the episodes.
+    recording = VideoFile(Path(video), fps) if video else None
     torch.set_num_threads(config.threads)
     env, spec = make_hac_env(config, render_mode="rgb_array" if video else None)
     rng = np.random.default_rng(seed)
@@ -84,9 +85,6 @@ def evaluate(
     base = env.unwrapped
     # Rendering is slow (an Ant episode of 729 steps takes minutes in software): show it moving.
     progress = VideoProgress(episodes, hierarchy.max_steps + 1)
-    recording = (
-        VideoFile(Path(video), fps, most_frames=episodes * (hierarchy.max_steps + 1)) if video else None
-    )
 
     def record() -> None:
         if hasattr(base, "subgoals"):
@@ -95,7 +93,10 @@ def evaluate(
         progress.frame()
 
     successes = []
+    written = None
     try:
+        if recording:
+            recording.most_frames = episodes * (hierarchy.max_steps + 1)
         for j in range(episodes):
             obs, _ = env.reset(seed=test_seed(seed, epoch) if j == 0 else None)
             if recording:
@@ -105,11 +106,14 @@ def evaluate(
             successes.append(result.success)
             if recording:
                 progress.episode_done(result.success, result.steps)
-        written = recording.close() if recording else None
-    finally:
         if recording:
-            recording.discard()  # a no-op once closed; otherwise no half-written video is left
-        env.close()
+            written = recording.close()
+    finally:
+        try:
+            if recording:
+                recording.discard()  # a no-op once closed; otherwise no half-written video is left
+        finally:
+            env.close()
     return EvalResult(float(np.mean(successes)), episodes, epoch, recorded, written)
 
 
@@ -190,9 +194,16 @@ VIDEO_PROBE = 64 * 1024
 """Bytes written (and removed) to check that a video can be written before the episodes run."""
 
 
-def _free_bytes(folder: Path) -> int:
-    st = os.statvfs(folder)
-    return st.f_bavail * st.f_frsize
+def _free_bytes(folder: Path) -> int | None:
+    """Bytes this process may still write in ``folder`` (root may use the reserved blocks too),
+    or None where the file system does not say."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return None
+    if st.f_blocks == 0:  # some FUSE file systems report zeros
+        return None
+    return (st.f_bfree if os.geteuid() == 0 else st.f_bavail) * st.f_frsize
 
 
 def _frames_in(video: Path) -> int | None:
@@ -202,17 +213,33 @@ def _frames_in(video: Path) -> int | None:
 
     command = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-v", "error", "-stats", "-i", str(video)]
     done = subprocess.run(
-        [*command, "-map", "0:v:0", "-c", "copy", "-f", "null", "-"], capture_output=True, text=True
+        [*command, "-map", "0:v:0", "-c", "copy", "-f", "null", "-"],
+        capture_output=True,
+        text=True,
+        errors="replace",
     )
     counts = re.findall(r"frame=\s*(\d+)", done.stderr)
     return int(counts[-1]) if done.returncode == 0 and counts else None
 
 
-def check_video_path(path: Path) -> None:
+GIF_MAX_FPS = 50
+"""A GIF's frame delays are whole hundredths of a second, and players stretch a delay under 2."""
+
+
+def check_video_path(path: Path, fps: int) -> None:
     """A one-line error now if ``path`` cannot be a video file (ffmpeg would otherwise fail after
     the episodes, printing its own lines)."""
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise ConfigError(f"--video must end in .mp4 or .gif, got {path.name}")
+    if path.suffix.lower() == ".gif" and fps > GIF_MAX_FPS:
+        raise ConfigError(f"a GIF plays at most {GIF_MAX_FPS} fps, got --fps {fps}; record an .mp4 for more")
+    if path.is_symlink() and not path.exists():
+        raise ConfigError(f"cannot write video {path}: it is a symbolic link to nothing")
+    if path.exists() and not path.is_dir() and not path.is_file():  # a FIFO would hang the open
+        raise ConfigError(f"cannot write video {path}: it exists and is not a regular file")
+    folder = next(parent for parent in path.absolute().parents if parent.exists())
+    if not folder.is_dir():
+        raise ConfigError(f"cannot write video {path}: {folder} is a file, not a folder")
     existed = path.exists()
     probe = path.with_name(f".{path.stem}.probe-{os.getpid()}")
     try:
@@ -226,7 +253,8 @@ def check_video_path(path: Path) -> None:
             os.fsync(f.fileno())
     except OSError as e:
         if not existed:
-            path.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                path.unlink()
         if e.errno in (errno.ENOSPC, errno.EDQUOT):
             raise RunFault(f"cannot write video {path}: {e.strerror}") from None
         raise ConfigError(f"cannot write video {path}: {e.strerror or e}") from None
@@ -237,24 +265,33 @@ def check_video_path(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
+class _Abandon(BaseException):
+    """Thrown into imageio-ffmpeg's writer to stop ffmpeg at once rather than wait for it."""
+
+
 class VideoFile:
-    """A video written while its frames come, to a file beside ``path`` that :meth:`close` renames.
+    """A video written while its frames come, to a hidden file beside ``path`` that :meth:`close`
+    renames into place.
 
     An .mp4's frames go to ffmpeg (bundled by imageio-ffmpeg) one at a time, so memory stays flat
-    however long the recording, and a disk that fills is reported at the frame it fills, not after
-    the last episode. A .gif's frames are kept and encoded at :meth:`close` (imageio's GIF writer
-    retries a failed flush when it is collected, printing a traceback after the error was
-    reported), so a GIF that could not fit in memory is refused at its first frame.
+    however long the recording, and a disk that fills ends the recording when ffmpeg's last block
+    leaves it without room for another.
+    A .gif's frames are kept and encoded by Pillow at :meth:`close`, so a GIF that could not fit
+    in memory is refused at its first frame (``most_frames`` bounds its length).
     """
 
-    def __init__(self, path: Path, fps: int, most_frames: int):
-        check_video_path(path)  # it also makes the folder
-        self.path, self.fps, self.most_frames = path, fps, most_frames
-        self.tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
+    def __init__(self, path: Path, fps: int, most_frames: int | None = None):
+        check_video_path(path, fps)  # it also makes the folder
+        self.path, self.fps = path, fps
+        self.most_frames = most_frames
+        """The most frames the recording may get; None: not known (a GIF is then not checked)."""
+        # Absolute: ffmpeg would read a relative name with a colon (a:b.mp4) as a protocol.
+        self.tmp = path.absolute().with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
         self.frames: list[np.ndarray] = []
         """A GIF's frames so far."""
         self.count = 0
-        self._writer = None
+        self._ffmpeg = None
+        """imageio-ffmpeg's writer: a generator that frames are sent to."""
         self._closed = False
 
     @property
@@ -268,22 +305,44 @@ class VideoFile:
                     self._check_gif_fits(frame)
                 self.frames.append(frame)
             else:
-                if self._writer is None:
-                    import imageio.v2 as imageio
-
-                    # ffmpeg's own log stays quiet: a failure is reported in one line.
-                    options = {"codec": "libx264", "macro_block_size": 1, "ffmpeg_log_level": "quiet"}
-                    self._writer = imageio.get_writer(self.tmp, fps=self.fps, **options)
-                self._writer.append_data(frame)
-                # ffmpeg goes on taking frames after its writes fail: a full disk is noticed here.
-                if _free_bytes(self.tmp.parent) < VIDEO_PROBE:
+                if self._ffmpeg is None:
+                    self._ffmpeg = self._start_ffmpeg(frame)
+                self._ffmpeg.send(np.ascontiguousarray(frame, dtype=np.uint8))
+                # ffmpeg writes in blocks and fails only at the block that does not fit: a disk
+                # with less room than the write probe cannot take the next one.
+                free = _free_bytes(self.tmp.parent)
+                if free is not None and free < VIDEO_PROBE:
                     raise OSError(errno.ENOSPC, "No space left on device")
-        except Exception as e:  # OSError from the file, RuntimeError/BrokenPipeError from ffmpeg
+        except Exception as e:  # OSError from the file, BrokenPipeError from ffmpeg
             raise self._fault(e) from None
         self.count += 1
 
+    def _start_ffmpeg(self, frame: np.ndarray):
+        import imageio_ffmpeg
+
+        formats = {3: "rgb24", 4: "rgba"}
+        if frame.ndim != 3 or frame.shape[2] not in formats:
+            raise ValueError(f"a frame must be height x width x 3 or 4, got shape {frame.shape}")
+        try:
+            writer = imageio_ffmpeg.write_frames(
+                str(self.tmp),
+                (frame.shape[1], frame.shape[0]),
+                pix_fmt_in=formats[frame.shape[2]],
+                fps=self.fps,
+                codec="libx264",
+                quality=None,  # x264's own default quality, as imageio's writer leaves it
+                macro_block_size=1,
+                ffmpeg_log_level="quiet",  # a failure is reported in one line, not ffmpeg's
+            )
+            writer.send(None)  # starts ffmpeg
+        except OSError as e:
+            raise RuntimeError(f"cannot start ffmpeg ({e.strerror or e})") from None
+        return writer
+
     def _check_gif_fits(self, frame: np.ndarray) -> None:
-        # Every frame kept, and once more stacked for the encoder.
+        if self.most_frames is None:
+            return
+        # Every frame kept, and up to once more as the encoder's frames.
         need = 2 * frame.nbytes * self.most_frames
         available = available_memory()
         if available is not None and need > available // 2:
@@ -297,19 +356,14 @@ class VideoFile:
         """Finish the encoding and put the video in its place."""
         _say(f"video: {'encoding' if self.is_gif else 'finishing'} {self.count} frames to {self.path}")
         try:
+            if not self.count:
+                raise ValueError("no frame was recorded")
             if self.is_gif:
-                import imageio.v3 as iio
-
-                encoded = iio.imwrite(
-                    "<bytes>", np.stack(self.frames), extension=".gif", duration=1000 / self.fps, loop=0
-                )
-                self.frames.clear()
-                with open(self.tmp, "wb") as f:
-                    f.write(encoded)
-            elif self._writer is not None:
-                writer, self._writer = self._writer, None
-                writer.close()
-                # ffmpeg's exit status is not passed on: a file it could not finish is caught here.
+                self._write_gif()
+            else:
+                ffmpeg, self._ffmpeg = self._ffmpeg, None
+                ffmpeg.close()  # ffmpeg encodes what it holds and ends
+                # Its exit status is not passed on: a file it could not finish is caught here.
                 written = _frames_in(self.tmp)
                 if written != self.count:
                     raise RuntimeError(f"ffmpeg wrote {written or 0} of its {self.count} frames")
@@ -319,29 +373,51 @@ class VideoFile:
         self._closed = True
         return self.path
 
+    def _write_gif(self) -> None:
+        # Pillow directly, to memory first: imageio's GIF writer retries a failed save when it is
+        # collected, printing a traceback after the error was reported.
+        from PIL import Image
+
+        images = (Image.fromarray(frame) for frame in self.frames[1:])
+        encoded = io.BytesIO()
+        Image.fromarray(self.frames[0]).save(
+            encoded, format="GIF", save_all=True, append_images=images, duration=1000 / self.fps, loop=0
+        )
+        self.frames.clear()
+        with open(self.tmp, "wb") as f:
+            f.write(encoded.getbuffer())
+
     def discard(self) -> None:
-        """Stop the encoder and remove the unfinished file (nothing once :meth:`close` succeeded)."""
+        """Stop ffmpeg and remove the unfinished file (nothing once :meth:`close` succeeded)."""
         if self._closed:
             return
         self.frames.clear()
-        if self._writer is not None:
-            writer, self._writer = self._writer, None
-            with contextlib.suppress(Exception):
-                writer.close()
-        with contextlib.suppress(OSError):
-            self.tmp.unlink()
+        ffmpeg, self._ffmpeg = self._ffmpeg, None
+        try:
+            if ffmpeg is not None:
+                with contextlib.suppress(_Abandon, Exception):
+                    ffmpeg.throw(_Abandon)  # imageio-ffmpeg kills ffmpeg on a BaseException
+        finally:
+            with contextlib.suppress(OSError):
+                self.tmp.unlink()
 
     def _fault(self, e: Exception) -> Exception:
         """The one-line error for a failure to write, after removing what was written."""
         if isinstance(e, ConfigError):
             return e
-        reason = (e.strerror if isinstance(e, OSError) else None) or str(e).splitlines()[0][:160]
         full = getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or "No space left" in str(e)
-        # ffmpeg died or left its file unfinished: of a full disk, if the disk is (before the removal)
         if isinstance(e, (BrokenPipeError, RuntimeError)) or "Broken pipe" in str(e):
-            with contextlib.suppress(OSError):
-                full = full or _free_bytes(self.path.parent) < VIDEO_PROBE
+            # ffmpeg died or left its file unfinished: of a full disk if the disk is full now,
+            # before the unfinished file is removed.
+            free = _free_bytes(self.tmp.parent)
+            full = full or (free is not None and free < VIDEO_PROBE)
         self.discard()
         if full:
             reason = "No space left on device"
+        elif isinstance(e, BrokenPipeError) or "Broken pipe" in str(e):
+            reason = "ffmpeg stopped before the end"
+        else:
+            lines = str(e).splitlines()
+            reason = (e.strerror if isinstance(e, OSError) else None) or (lines[0][:160] if lines else "")
+            reason = reason or type(e).__name__  # a MemoryError has no message
         return RunFault(f"cannot write video {self.path}: {reason}")
