@@ -146,7 +146,10 @@ def test_a_training_that_needs_more_than_its_cgroup_allows_is_one_line_not_a_kil
         # About 2 GiB of networks: without the cgroup's limit, the kernel's OOM killer ends it (137).
         chac = f"{sys.executable} -m chac.cli train --run-dir {tmp_path / 'run'} --hidden 6000,6000 --quiet"
         done = subprocess.run(
-            ["sh", "-c", f'echo $$ > "{procs}" && exec {chac}'], capture_output=True, text=True, timeout=300
+            ["sh", "-c", f'echo $$ > "{procs}" || exit 97; exec {chac}'],
+            capture_output=True,
+            text=True,
+            timeout=300,
         )
     finally:
         for _ in range(50):  # the group empties once its process has been reaped
@@ -155,11 +158,11 @@ def test_a_training_that_needs_more_than_its_cgroup_allows_is_one_line_not_a_kil
                 break
             except OSError:
                 os.sched_yield()
+    if done.returncode == 97:
+        pytest.skip("cannot move a process into the new memory cgroup")
     assert done.returncode == 2, done.stderr
-    assert (
-        done.stderr.strip()
-        .splitlines()[-1]
-        .startswith(
-            "chac train: error: this configuration needs about 2.2 GiB of memory (networks: 2.1 GiB), but 0."
-        )
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith(
+        "chac train: error: this configuration needs about 2.2 GiB of memory (networks: 2.1 GiB)"
     )
+    assert ", but 0." in last  # under the cgroup's 1 GiB, not the machine's memory
