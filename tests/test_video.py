@@ -173,3 +173,11 @@ def test_a_read_only_folder_is_one_line(run_copy, tmp_path, capsys, monkeypatch)
     video = tmp_path / "v.mp4"
     assert main(["eval", str(run_copy), "--episodes", "1", "--video", str(video)]) == 2
     assert err_lines(capsys) == [f"chac eval: error: cannot write video {video}: Read-only file system"]
+
+
+def test_the_temporary_file_of_a_killed_recording_is_removed_by_the_next(run_copy, tmp_path):
+    dead, alive, other = ".v.tmp-999999999.mp4", f".v.tmp-{os.getppid()}.mp4", ".w.tmp-999999999.mp4"
+    for name in (dead, alive, other):
+        (tmp_path / name).write_bytes(b"half a video")
+    assert main(["eval", str(run_copy), "--episodes", "1", "--video", str(tmp_path / "v.mp4")]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive, other, "run", "v.mp4"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import errno
+import glob
 import io
 import os
 import re
@@ -265,6 +266,23 @@ def check_video_path(path: Path, fps: int) -> None:
         path.unlink(missing_ok=True)
 
 
+def _remove_stale_temporaries(folder: Path, stem: str, suffix: str) -> None:
+    """Delete the temporary files of this video that a killed recording left (their process is
+    gone); a recording still running keeps its own."""
+    prefix = f".{stem}.tmp-"
+    for stale in folder.glob(f"{glob.escape(prefix)}*{glob.escape(suffix)}"):
+        pid = stale.name[len(prefix) : len(stale.name) - len(suffix)]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            with contextlib.suppress(OSError):
+                stale.unlink()
+        except (OSError, OverflowError):
+            pass  # alive under another user, or not a process id at all
+
+
 class _Abandon(BaseException):
     """Thrown into imageio-ffmpeg's writer to stop ffmpeg at once rather than wait for it."""
 
@@ -287,6 +305,7 @@ class VideoFile:
         """The most frames the recording may get; None: not known (a GIF is then not checked)."""
         # Absolute: ffmpeg would read a relative name with a colon (a:b.mp4) as a protocol.
         self.tmp = path.absolute().with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
+        _remove_stale_temporaries(self.tmp.parent, path.stem, path.suffix)
         self.frames: list[np.ndarray] = []
         """A GIF's frames so far."""
         self.count = 0
