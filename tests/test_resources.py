@@ -1,6 +1,7 @@
-"""The memory chac counts on: MemAvailable, or less where a memory cgroup (a container's or a
-Slurm job's limit) leaves less room; a configuration that needs more is one line, not the kernel's
-out-of-memory kill."""
+"""The memory and the cores chac counts on: MemAvailable, or less where a memory cgroup (a
+container's or a Slurm job's limit) leaves less room, so that a configuration that needs more is
+one line, not the kernel's out-of-memory kill; the cores the process is pinned to, or fewer where
+a CPU quota gives time for fewer, so that a sweep does not start a run per core of the host."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from chac.training.resources import available_memory, cgroup_room
+from chac.training.cgroups import cpu_quota, memory_room
+from chac.training.resources import available_memory
 
 GIB = 2**30
 
@@ -51,7 +53,7 @@ def test_a_cgroup_v2_limit_leaves_less_room_than_the_machine(tmp_path):
         },
     )
     proc = _fake_proc(tmp_path, "0::/job/step\n", _v2_mount(mount))
-    assert cgroup_room(proc) == 3 * GIB  # the job's limit; the step sets none, its cache not counted there
+    assert memory_room(proc) == 3 * GIB  # the job's limit; the step sets none, its cache not counted there
     assert available_memory(proc) == 3 * GIB  # less than MemAvailable's 16 GiB
 
 
@@ -64,14 +66,14 @@ def test_the_least_room_over_the_groups_that_set_a_limit_counts_with_the_cache_a
         {"memory.max": str(3 * GIB), "memory.current": str(2 * GIB), "memory.stat": f"inactive_file {GIB}\n"},
     )
     proc = _fake_proc(tmp_path, "0::/a/b\n", _v2_mount(mount))
-    assert cgroup_room(proc) == 2 * GIB  # 3 - 2 + 1 of reclaimable cache, under a's 6
+    assert memory_room(proc) == 2 * GIB  # 3 - 2 + 1 of reclaimable cache, under a's 6
 
 
 def test_a_containers_own_group_as_the_mounts_root_is_found(tmp_path):
     mount = tmp_path / "cg"
     _group(mount, {"memory.max": str(2 * GIB), "memory.current": str(GIB)})
     proc = _fake_proc(tmp_path, "0::/docker/abc\n", _v2_mount(mount, root="/docker/abc"))
-    assert cgroup_room(proc) == GIB
+    assert memory_room(proc) == GIB
 
 
 def test_a_v1_memory_controller_beside_an_empty_v2_mount_is_read(tmp_path):
@@ -88,7 +90,7 @@ def test_a_v1_memory_controller_beside_an_empty_v2_mount_is_read(tmp_path):
     )
     mountinfo = _v2_mount(unified) + f"36 32 0:33 / {memory} rw,relatime - cgroup cgroup rw,memory\n"
     proc = _fake_proc(tmp_path, "4:memory:/job\n1:cpu:/\n0::/\n", mountinfo)
-    assert cgroup_room(proc) == GIB + GIB // 4
+    assert memory_room(proc) == GIB + GIB // 4
 
 
 @pytest.mark.parametrize(
@@ -104,7 +106,7 @@ def test_no_limit_or_nothing_readable_leaves_the_machines_memory(tmp_path, cgrou
     mount = tmp_path / "cg"
     _group(mount, files)
     proc = _fake_proc(tmp_path, cgroup, _v2_mount(mount))
-    assert cgroup_room(proc) is None
+    assert memory_room(proc) is None
     assert available_memory(proc) == 16 * GIB
 
 
@@ -116,37 +118,34 @@ def test_without_meminfo_the_cgroup_room_is_the_bound(tmp_path):
     assert available_memory(tmp_path / "nothing") is None
 
 
-def _memory_cgroup(limit: int) -> tuple[Path, str] | None:
-    """A new memory cgroup limited to ``limit`` bytes (v1 or v2) and its procs file, or None where
-    this process may not make one."""
+def _new_cgroup(v1: tuple[str, dict[str, str]], v2: dict[str, str]) -> tuple[Path, str] | None:
+    """A new cgroup with the limits ``v1`` (its controller's folder and files) or ``v2`` (files),
+    and its procs file, or None where this process may not make one."""
     name = f"chac-test-{uuid.uuid4().hex[:8]}"
-    for folder, limit_file in (
-        (Path("/sys/fs/cgroup/memory") / name, "memory.limit_in_bytes"),
-        (Path("/sys/fs/cgroup") / name, "memory.max"),
+    for folder, files in (
+        (Path("/sys/fs/cgroup") / v1[0] / name, v1[1]),
+        (Path("/sys/fs/cgroup") / name, v2),
     ):
         try:
             folder.mkdir()
         except OSError:
             continue
         try:
-            (folder / limit_file).write_text(str(limit))
+            for file, text in files.items():
+                (folder / file).write_text(text)
             return folder, str(folder / "cgroup.procs")
         except OSError:
             folder.rmdir()
     return None
 
 
-@pytest.mark.slow
-def test_a_training_that_needs_more_than_its_cgroup_allows_is_one_line_not_a_kill(tmp_path):
-    made = _memory_cgroup(GIB)
-    if made is None or not shutil.which("sh"):
-        pytest.skip("cannot make a memory cgroup here")
+def _run_in(made: tuple[Path, str], command: str) -> subprocess.CompletedProcess[str]:
+    """``command`` run by sh inside the new group, which is removed after; skipped where the
+    process cannot join it."""
     folder, procs = made
     try:
-        # About 2 GiB of networks: without the cgroup's limit, the kernel's OOM killer ends it (137).
-        chac = f"{sys.executable} -m chac.cli train --run-dir {tmp_path / 'run'} --hidden 6000,6000 --quiet"
         done = subprocess.run(
-            ["sh", "-c", f'echo $$ > "{procs}" || exit 97; exec {chac}'],
+            ["sh", "-c", f'echo $$ > "{procs}" || exit 97; exec {command}'],
             capture_output=True,
             text=True,
             timeout=300,
@@ -159,10 +158,76 @@ def test_a_training_that_needs_more_than_its_cgroup_allows_is_one_line_not_a_kil
             except OSError:
                 os.sched_yield()
     if done.returncode == 97:
-        pytest.skip("cannot move a process into the new memory cgroup")
+        pytest.skip("cannot move a process into the new cgroup")
+    return done
+
+
+@pytest.mark.slow
+def test_a_training_that_needs_more_than_its_cgroup_allows_is_one_line_not_a_kill(tmp_path):
+    made = _new_cgroup(("memory", {"memory.limit_in_bytes": str(GIB)}), {"memory.max": str(GIB)})
+    if made is None or not shutil.which("sh"):
+        pytest.skip("cannot make a memory cgroup here")
+    # About 2 GiB of networks: without the cgroup's limit, the kernel's OOM killer ends it (137).
+    done = _run_in(
+        made, f"{sys.executable} -m chac.cli train --run-dir {tmp_path / 'run'} --hidden 6000,6000 --quiet"
+    )
     assert done.returncode == 2, done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith(
         "chac train: error: this configuration needs about 2.2 GiB of memory (networks: 2.1 GiB)"
     )
     assert ", but 0." in last  # under the cgroup's 1 GiB, not the machine's memory
+
+
+@pytest.mark.slow
+def test_a_cpu_quota_of_one_core_gives_one_core(tmp_path):
+    made = _new_cgroup(
+        ("cpu", {"cpu.cfs_period_us": "100000", "cpu.cfs_quota_us": "100000"}), {"cpu.max": "100000 100000"}
+    )
+    if made is None or not shutil.which("sh"):
+        pytest.skip("cannot make a cpu cgroup here")
+    code = "from chac.training.devices import available_cores; print(available_cores())"
+    done = _run_in(made, f"{sys.executable} -c '{code}'")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "1"
+
+
+@pytest.mark.parametrize(
+    ("cgroup", "mount_fs", "files", "cores"),
+    [
+        (
+            "0::/a/b\n",
+            "cgroup2 cgroup2 rw",
+            {"a": {"cpu.max": "150000 100000"}, "a/b": {"cpu.max": "max 100000"}},
+            2,
+        ),
+        (
+            "0::/a/b\n",
+            "cgroup2 cgroup2 rw",
+            {"a": {"cpu.max": "400000 100000"}, "a/b": {"cpu.max": "50000 100000"}},
+            1,
+        ),
+        ("0::/a\n", "cgroup2 cgroup2 rw", {"a": {"cpu.max": "max 100000"}}, None),
+        ("0::/a/b/c\n", "cgroup2 cgroup2 rw", {"a": {"cpu.max": "200000 100000"}, "a/b/c": {}}, 2),
+        (
+            "3:cpu,cpuacct:/a\n0::/\n",
+            "cgroup cgroup rw,cpu,cpuacct",
+            {"a": {"cpu.cfs_quota_us": "250000", "cpu.cfs_period_us": "100000"}},
+            3,
+        ),
+        (
+            "3:cpu,cpuacct:/a\n",
+            "cgroup cgroup rw,cpu,cpuacct",
+            {"a": {"cpu.cfs_quota_us": "-1", "cpu.cfs_period_us": "100000"}},
+            None,
+        ),
+    ],
+    ids=["v2-parent", "v2-child", "v2-none", "v2-gap", "v1", "v1-none"],
+)
+def test_the_cpu_quota_is_the_tightest_over_the_groups_rounded_up(tmp_path, cgroup, mount_fs, files, cores):
+    mount = tmp_path / "cg"
+    _group(mount, {"cgroup.procs": ""})
+    for folder, texts in files.items():
+        _group(mount / folder, texts)
+    proc = _fake_proc(tmp_path, cgroup, f"30 23 0:26 / {mount} rw - {mount_fs}\n")
+    assert cpu_quota(proc) == cores

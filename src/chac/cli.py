@@ -23,6 +23,7 @@ from typing import Any, NoReturn
 from chac.config import FIELD_TYPES, ConfigError, Floats, TrainConfig, coerce, field_docs, load_config_file
 from chac.errors import EnvFault, NonFiniteError, RunFault, SweepInterrupted, TrainingInterrupted
 from chac.training.checkpoint import CheckpointError
+from chac.training.devices import available_cores
 from chac.training.stop_signals import dump_stacks_on_sigusr1, outlive_the_terminal, stop_signals_interrupt
 
 EXIT_USAGE = 2
@@ -277,8 +278,8 @@ def build_parser(env: str = TrainConfig.env) -> argparse.ArgumentParser:
     sweep.add_argument(
         "--workers",
         type=int,
-        default=os.cpu_count() or 1,
-        help="runs at a time (local), CPUs for local Ray [default: the cores]",
+        default=available_cores(),
+        help="runs at a time (local), CPUs for local Ray [default: the cores this process may use]",
     )
     sweep.add_argument(
         "--ray-address", default=None, help="address of a running Ray cluster [default: start Ray locally]"

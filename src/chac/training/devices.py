@@ -7,6 +7,7 @@ import os
 import torch
 
 from chac.errors import ConfigError
+from chac.training import cgroups
 
 
 def resolve_device(name: str) -> torch.device:
@@ -28,8 +29,11 @@ def resolve_device(name: str) -> torch.device:
 
 
 def available_cores() -> int:
-    """CPU cores this process may run on."""
+    """CPU cores this process may run on: those it is pinned to (a Slurm job's, ``taskset``), no
+    more than a cgroup's CPU quota (a container's ``--cpus``) gives time for."""
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    quota = cgroups.cpu_quota()
+    return cores if quota is None else max(1, min(cores, quota))

@@ -16,6 +16,7 @@ from typing import Any
 
 from chac.algorithm.replay_buffer import buffer_capacity
 from chac.errors import ConfigError
+from chac.training import cgroups
 
 FLOAT = 4  # bytes: replays and networks are float32
 INDEX = 8  # bytes: batch indices are int64
@@ -33,88 +34,10 @@ def available_memory(proc: Path = Path("/proc")) -> int | None:
                     break
     except (OSError, ValueError, IndexError):
         pass
-    group = cgroup_room(proc)
+    group = cgroups.memory_room(proc)
     if machine is None or group is None:
         return group if machine is None else machine
     return min(machine, group)
-
-
-UNLIMITED = 2**62
-"""cgroup v1 writes "no limit" as a number near 2**63."""
-
-
-def cgroup_room(proc: Path = Path("/proc")) -> int | None:
-    """Bytes this process's memory cgroup can still take before its limit, the least over it and
-    the ancestors that set one (cgroup v2 or v1); None without a limit or where it cannot be read.
-
-    Reclaimable file cache (``inactive_file``) counts as room, as MemAvailable counts it."""
-    try:
-        mounts = (proc / "self" / "mountinfo").read_text().splitlines()
-        groups = (proc / "self" / "cgroup").read_text().splitlines()
-    except OSError:
-        return None
-    rooms = []
-    for version, limit_file, usage_file, cache_key in (
-        (2, "memory.max", "memory.current", "inactive_file"),
-        (1, "memory.limit_in_bytes", "memory.usage_in_bytes", "total_inactive_file"),
-    ):
-        # Both are looked at: a hybrid system mounts v2 while the memory controller is v1's.
-        folder = _cgroup_folder(mounts, groups, version)
-        if folder is None:
-            continue
-        for level in [folder, *folder.parents]:
-            limit = _read_int(level / limit_file)
-            if limit is not None and limit < UNLIMITED:
-                usage = _read_int(level / usage_file) or 0
-                rooms.append(max(0, limit - usage + _stat(level / "memory.stat", cache_key)))
-            if level == Path(folder.anchor) or not (level.parent / limit_file).exists():
-                break  # the mount's top: its parents are other file systems
-    return min(rooms) if rooms else None
-
-
-def _cgroup_folder(mounts: list[str], groups: list[str], version: int) -> Path | None:
-    """The folder of this process's memory cgroup of ``version``, from /proc/self/{mountinfo,cgroup}."""
-    for line in groups:
-        number, _, rest = line.partition(":")
-        controllers, _, path = rest.partition(":")
-        if (version == 2 and number == "0" and not controllers) or (
-            version == 1 and "memory" in controllers.split(",")
-        ):
-            break
-    else:
-        return None
-    for mount in mounts:
-        fields, _, fs = mount.partition(" - ")
-        parts, fs_parts = fields.split(), fs.split()
-        if len(parts) < 5 or len(fs_parts) < 3:
-            continue
-        if (version == 2 and fs_parts[0] == "cgroup2") or (
-            version == 1 and fs_parts[0] == "cgroup" and "memory" in fs_parts[2].split(",")
-        ):
-            root, point = parts[3], parts[4]
-            # In a container the mount's root is the container's own group: the path is below it.
-            relative = path[len(root) :] if root != "/" and path.startswith(root) else path
-            return Path(point) / relative.lstrip("/")
-    return None
-
-
-def _read_int(path: Path) -> int | None:
-    try:
-        text = path.read_text().strip()
-    except OSError:
-        return None
-    return int(text) if text.isdigit() else None  # cgroup v2 writes "max" for no limit
-
-
-def _stat(path: Path, key: str) -> int:
-    try:
-        for line in path.read_text().splitlines():
-            name, _, value = line.partition(" ")
-            if name == key and value.strip().isdigit():
-                return int(value)
-    except OSError:
-        pass
-    return 0
 
 
 def _mlp_params(inputs: int, hidden: Sequence[int], outputs: int) -> int:
