@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -151,12 +152,15 @@ def _run_in(made: tuple[Path, str], command: str) -> subprocess.CompletedProcess
             timeout=300,
         )
     finally:
-        for _ in range(50):  # the group empties once its process has been reaped
+        deadline = time.monotonic() + 10
+        while True:  # the group empties once its process has been reaped
             try:
                 folder.rmdir()
                 break
             except OSError:
-                os.sched_yield()
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
     if done.returncode == 97:
         pytest.skip("cannot move a process into the new cgroup")
     return done
@@ -231,3 +235,66 @@ def test_the_cpu_quota_is_the_tightest_over_the_groups_rounded_up(tmp_path, cgro
         _group(mount / folder, texts)
     proc = _fake_proc(tmp_path, cgroup, f"30 23 0:26 / {mount} rw - {mount_fs}\n")
     assert cpu_quota(proc) == cores
+
+
+def test_active_file_cache_counts_half_as_room(tmp_path):
+    mount = tmp_path / "cg"
+    _group(mount, {"cgroup.procs": ""})
+    stat = f"active_file {2 * GIB}\ninactive_file {GIB // 2}\n"
+    _group(mount / "job", {"memory.max": str(4 * GIB), "memory.current": str(4 * GIB), "memory.stat": stat})
+    proc = _fake_proc(tmp_path, "0::/job\n", _v2_mount(mount))
+    assert memory_room(proc) == GIB // 2 + GIB  # a full group whose memory is mostly cache
+
+
+def test_the_mount_that_shows_the_group_is_chosen(tmp_path):
+    other, mount = tmp_path / "other", tmp_path / "cg space"
+    _group(mount / "user" / "job", {"memory.max": str(GIB), "memory.current": "0"})
+    _group(mount / "docker" / "abcdef", {"memory.max": str(2 * GIB), "memory.current": "0"})
+    escaped = str(mount).replace(" ", "\\040")  # as the kernel writes a space in mountinfo
+    mountinfo = (
+        f"29 23 0:25 /other {other} rw - cgroup2 cgroup2 rw\n"  # a mount of another subtree first
+        f"30 23 0:26 / {escaped} rw shared:9 master:2 - cgroup2  rw,nsdelegate\n"  # no source
+    )
+    proc = _fake_proc(tmp_path, "0::/user/job\n", mountinfo)
+    assert memory_room(proc) == GIB
+    # A mount whose root is /docker/abc does not show /docker/abcdef (a prefix, not a parent).
+    proc = _fake_proc(
+        tmp_path / "b", "0::/docker/abcdef\n", f"30 23 0:26 /docker/abc {mount} rw - cgroup2 c rw\n"
+    )
+    assert memory_room(proc) is None
+
+
+@pytest.mark.parametrize(
+    ("cgroup", "files"),
+    [
+        (b"0::/caf\xe9\n", {"caf\xe9": {"memory.max": b"1\xff", "cpu.max": b"\xfe 1"}}),
+        (
+            b"0::/a\n",
+            {"a": {"memory.max": "\u00b2", "memory.stat": "inactive_file \u00b3\n", "cpu.max": "\u0662 1"}},
+        ),
+        (b"0::/a\n", {"a": {"memory.max": "9" * 5000, "cpu.max": f"{'9' * 400} 1"}}),
+        (b"0::/a\x00b\n", {"a": {"memory.max": "1"}}),
+        (b"0::/../x\n", {}),
+        (b"0::/a\n", {"a": {"memory.max": "-5", "memory.current": "max", "cpu.max": "max"}}),
+        (b"0::/a\n", {"a": {"memory.max": "DIR", "cpu.max": "FIFO"}}),  # a FIFO must not hang the read
+    ],
+    ids=["bytes", "unicode-digits", "huge", "nul", "dotdot", "odd-words", "dir-and-fifo"],
+)
+def test_odd_cgroup_files_never_raise(tmp_path, cgroup, files):
+    mount = tmp_path / "cg"
+    mount.mkdir()
+    for folder, texts in files.items():
+        (mount / folder).mkdir()
+        for name, text in texts.items():
+            path = mount / folder / name
+            if text == "DIR":
+                path.mkdir()
+            elif text == "FIFO":
+                os.mkfifo(path)
+            else:
+                path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    proc = _fake_proc(tmp_path, "", _v2_mount(mount))
+    (proc / "self" / "cgroup").write_bytes(cgroup)
+    for read in (memory_room, cpu_quota, available_memory):
+        value = read(proc)
+        assert value is None or isinstance(value, int)

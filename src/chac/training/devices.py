@@ -36,4 +36,4 @@ def available_cores() -> int:
     except AttributeError:  # not on Linux
         cores = os.cpu_count() or 1
     quota = cgroups.cpu_quota()
-    return cores if quota is None else max(1, min(cores, quota))
+    return cores if quota is None else min(cores, quota)

@@ -22,18 +22,15 @@ FLOAT = 4  # bytes: replays and networks are float32
 INDEX = 8  # bytes: batch indices are int64
 
 
-def available_memory(proc: Path = Path("/proc")) -> int | None:
+def available_memory(proc: Path = cgroups.PROC) -> int | None:
     """Bytes the machine can give now: Linux's MemAvailable, or less where this process's memory
     cgroup (a container's or a Slurm job's limit) has less room; None where neither can be read."""
     machine = None
-    try:
-        with open(proc / "meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    machine = int(line.split()[1]) * 1024
-                    break
-    except (OSError, ValueError, IndexError):
-        pass
+    for line in (cgroups.read_small_file(proc / "meminfo") or "").splitlines():
+        name, _, value = line.partition(":")
+        fields = value.split()
+        if name == "MemAvailable" and fields and fields[0].isascii() and fields[0].isdigit():
+            machine = int(fields[0]) * 1024
     group = cgroups.memory_room(proc)
     if machine is None or group is None:
         return group if machine is None else machine
