@@ -459,6 +459,16 @@ def _tasks_with(verdict_word: str) -> str:
     return ", ".join(names) if names else "none"
 
 
+def _control_verdicts() -> dict[str, str]:
+    """The arm twin's control against HAC and CHAC against the control, as the tables decide them."""
+    against_hac = [v.final.verdict for row, v in verdict_rows() if row.folder == "curiosity_control"]
+    against_control = [v.final.verdict for _, v in _compared(CONTROL_ROWS)]
+    return {
+        "control_vs_hac": ", ".join(against_hac) or "not run",
+        "chac_vs_control": ", ".join(against_control) or "not run",
+    }
+
+
 def values() -> dict[str, str]:
     from chac.tools.stats import POWER_GRID, bootstrap_coverage
 
@@ -493,6 +503,7 @@ def values() -> dict[str, str]:
         "test episodes per epoch",
         "coverage_3": f"{100 * bootstrap_coverage(3):.0f}%",
         "coverage_5": f"{100 * bootstrap_coverage(5):.0f}%",
+        **_control_verdicts(),
     }
 
 
