@@ -459,6 +459,15 @@ def _tasks_with(verdict_word: str) -> str:
     return ", ".join(names) if names else "none"
 
 
+def _undecided() -> str:
+    """How many tasks' first reproduction row (the headline's) is not decided, of how many."""
+    first = {}
+    for row, v in verdict_rows():
+        if row.folder == "reproduction":
+            first.setdefault(row.task, v.final.verdict)
+    return f"{sum(v == 'not decided' for v in first.values())} of the {len(first)}"
+
+
 def _control_verdicts() -> dict[str, str]:
     """The arm twin's control against HAC and CHAC against the control, as the tables decide them."""
     against_hac = [v.final.verdict for row, v in verdict_rows() if row.folder == "curiosity_control"]
@@ -493,6 +502,7 @@ def values() -> dict[str, str]:
         "hac_reproduced": f"{hac_ok} of {len(hac_claims)}",
         "chac_better": _tasks_with("better"),
         "chac_worse": _tasks_with("worse"),
+        "chac_undecided": _undecided(),
         "power_range": power,
         "power_cap": str(POWER_GRID[-1]),
         "rc_p90_history": f"{max(p90):.2f}",
