@@ -424,8 +424,9 @@ class VideoFile:
         """The one-line error for a failure to write, after removing what was written."""
         if isinstance(e, ConfigError):
             return e
+        broken_pipe = isinstance(e, BrokenPipeError) or "Broken pipe" in str(e)
         full = getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or "No space left" in str(e)
-        if isinstance(e, (BrokenPipeError, RuntimeError)) or "Broken pipe" in str(e):
+        if broken_pipe or isinstance(e, RuntimeError):
             # ffmpeg died or left its file unfinished: of a full disk if the disk is full now,
             # before the unfinished file is removed.
             free = _free_bytes(self.tmp.parent)
@@ -433,7 +434,7 @@ class VideoFile:
         self.discard()
         if full:
             reason = "No space left on device"
-        elif isinstance(e, BrokenPipeError) or "Broken pipe" in str(e):
+        elif broken_pipe:
             reason = "ffmpeg stopped before the end"
         else:
             lines = str(e).splitlines()

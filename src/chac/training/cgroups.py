@@ -45,7 +45,7 @@ def read_small_file(path: Path) -> str | None:
         os.close(fd)
 
 
-def _number(text: str | None) -> int | None:
+def number(text: str | None) -> int | None:
     """A non-negative decimal integer of ASCII digits, or None ("max", "-1", junk, absurd lengths)."""
     text = (text or "").strip()
     return int(text) if text.isascii() and text.isdigit() and len(text) <= 40 else None
@@ -56,7 +56,7 @@ def _stat(folder: Path, key: str) -> int:
     for line in (read_small_file(folder / "memory.stat") or "").splitlines():
         name, _, value = line.partition(" ")
         if name == key:
-            return _number(value) or 0
+            return number(value) or 0
     return 0
 
 
@@ -70,19 +70,19 @@ def memory_room(proc: Path = PROC) -> int | None:
     """Bytes the memory cgroups can still take before the tightest limit; None without a limit."""
 
     def v2(folder: Path) -> int | None:
-        limit = _number(read_small_file(folder / "memory.max"))  # "max": no limit
+        limit = number(read_small_file(folder / "memory.max"))  # "max": no limit
         if limit is None:
             return None
-        usage = _number(read_small_file(folder / "memory.current")) or 0
+        usage = number(read_small_file(folder / "memory.current")) or 0
         return _room(limit, usage, _stat(folder, "inactive_file"), _stat(folder, "active_file"))
 
     def v1(folder: Path) -> int | None:
-        limits = [_number(read_small_file(folder / "memory.limit_in_bytes"))]
+        limits = [number(read_small_file(folder / "memory.limit_in_bytes"))]
         limits.append(_stat(folder, "hierarchical_memory_limit") or None)  # also the ancestors' we cannot see
         limit = min((v for v in limits if v is not None), default=UNLIMITED)
         if limit >= UNLIMITED:
             return None
-        usage = _number(read_small_file(folder / "memory.usage_in_bytes")) or 0
+        usage = number(read_small_file(folder / "memory.usage_in_bytes")) or 0
         return _room(limit, usage, _stat(folder, "total_inactive_file"), _stat(folder, "total_active_file"))
 
     return _tightest(proc, "memory", v2, v1)
@@ -98,12 +98,12 @@ def cpu_quota(proc: Path = PROC) -> int | None:
 
     def v2(folder: Path) -> int | None:
         fields = (read_small_file(folder / "cpu.max") or "").split()
-        quota, period = (_number(f) for f in (fields + ["", ""])[:2])
+        quota, period = (number(f) for f in (fields + ["", ""])[:2])
         return _cores(quota, period) if quota is not None and period else None  # "max": none
 
     def v1(folder: Path) -> int | None:
-        quota = _number(read_small_file(folder / "cpu.cfs_quota_us"))  # -1: none
-        period = _number(read_small_file(folder / "cpu.cfs_period_us"))
+        quota = number(read_small_file(folder / "cpu.cfs_quota_us"))  # -1: none
+        period = number(read_small_file(folder / "cpu.cfs_period_us"))
         return _cores(quota, period) if quota is not None and period else None
 
     return _tightest(proc, "cpu", v2, v1)

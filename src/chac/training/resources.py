@@ -28,13 +28,10 @@ def available_memory(proc: Path = cgroups.PROC) -> int | None:
     machine = None
     for line in (cgroups.read_small_file(proc / "meminfo") or "").splitlines():
         name, _, value = line.partition(":")
-        fields = value.split()
-        if name == "MemAvailable" and fields and fields[0].isascii() and fields[0].isdigit():
-            machine = int(fields[0]) * 1024
-    group = cgroups.memory_room(proc)
-    if machine is None or group is None:
-        return group if machine is None else machine
-    return min(machine, group)
+        if name == "MemAvailable" and (kib := cgroups.number(value.removesuffix(" kB"))) is not None:
+            machine = kib * 1024
+    known = [v for v in (machine, cgroups.memory_room(proc)) if v is not None]
+    return min(known, default=None)
 
 
 def _mlp_params(inputs: int, hidden: Sequence[int], outputs: int) -> int:
