@@ -5,18 +5,22 @@ from __future__ import annotations
 import contextlib
 import csv
 import errno
+import faulthandler
 import fcntl
 import io
 import os
 import pty
+import random
 import re
 import signal
 import struct
 import subprocess
 import sys
 import termios
+import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -29,7 +33,7 @@ from chac.algorithm import losses
 from chac.cli import main
 from chac.envs.point_four_rooms import PointFourRoomsEnv
 from chac.training import checkpoint
-from chac.training.stop_signals import outlive_the_terminal
+from chac.training.stop_signals import dump_stacks_on_sigusr1, outlive_the_terminal
 from chac.training.trainer import Trainer
 
 TINY = tiny_args(train_episodes=8, hidden="16,16", forward_model_hidden=16)
@@ -40,12 +44,14 @@ def rows(run: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(f)]
 
 
-def _training_past_its_first_checkpoint(run: Path, *args: str) -> subprocess.Popen:
+def _training_past_its_first_checkpoint(
+    run: Path, *args: str, stderr: Any = subprocess.PIPE
+) -> subprocess.Popen:
     """``chac train --run-dir run ARGS`` in a subprocess, returned once epoch 1 is checkpointed."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "chac.cli", "train", "--run-dir", str(run), *args],
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stderr=stderr,
         text=True,
         preexec_fn=as_from_a_terminal,  # SIGHUP is one of the signals sent to it
     )
@@ -149,6 +155,46 @@ def test_sigusr1_prints_the_stacks_and_the_run_goes_on(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "most recent call first" in err and "chac/training/trainer.py" in err, err[-2000:]
+
+
+def test_the_sigusr1_dump_runs_in_the_main_thread_then_calls_on(capfd):
+    """The dump is a Python-level handler, not faulthandler's C-level one: that one reads the other
+    threads' frames inside the signal, without the GIL, and can crash (python/cpython#116008)."""
+    asked = []
+    previous = signal.getsignal(signal.SIGUSR1)
+    try:
+        dump_stacks_on_sigusr1(then=lambda: asked.append(threading.current_thread()))
+        assert callable(signal.getsignal(signal.SIGUSR1))
+        assert faulthandler.unregister(signal.SIGUSR1) is False  # no C-level registration left
+        signal.raise_signal(signal.SIGUSR1)
+    finally:
+        signal.signal(signal.SIGUSR1, previous)
+    err = capfd.readouterr().err
+    assert "most recent call first" in err and "test_the_sigusr1_dump_runs_in_the_main_thread" in err, err
+    assert asked == [threading.main_thread()]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="POSIX")
+def test_a_storm_of_sigusr1_does_not_crash_a_run_with_update_threads(tmp_path):
+    """With faulthandler's C-level dump, 300 to 500 signals a few ms apart crashed such a run
+    (SIGSEGV) in about one try of three. This test fails only some of the time on that fault."""
+    args = ("--epochs", "500", "--update-threads", "2", *ONE)
+    with open(tmp_path / "stderr", "w") as stderr:  # a pipe nobody reads would fill and block the run
+        proc = _training_past_its_first_checkpoint(tmp_path / "run", *args, stderr=stderr)
+    rng = random.Random(0)
+    for _ in range(400):
+        if proc.poll() is not None:
+            break
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(rng.uniform(0.001, 0.01))
+    time.sleep(0.5)
+    alive = proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    err = (tmp_path / "stderr").read_text()
+    assert alive and proc.returncode == 130, (proc.returncode, err[-2000:])
+    assert "most recent call first" in err, err[-2000:]
 
 
 API_SCRIPT = """

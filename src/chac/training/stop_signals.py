@@ -37,16 +37,32 @@ def install_stop_handler(handler: Callable[[int, Any], None]) -> dict[int, Any]:
 def dump_stacks_on_sigusr1(then: Callable[[], None] | None = None) -> None:
     """``kill -USR1 PID`` prints every thread's Python stack to stderr and the process goes on: how
     to see where a run or a sweep that seems stuck is (on POSIX; elsewhere nothing). ``then`` (a
-    sweep: ask each worker for its stacks) runs after the dump, in the main thread."""
+    sweep: ask each worker for its stacks) runs after the dump, in the main thread.
+
+    The dump runs as a Python-level handler, in the main thread and holding the GIL, so no other
+    thread's frames change while they are read. faulthandler's own C-level handler reads them from
+    inside the signal, without the GIL, and can crash the process (python/cpython#116008): it
+    did, in a training with update threads, within a few signals. The price is that a main thread
+    stuck inside C code prints nothing until it returns (``py-spy dump --pid PID`` shows it)."""
     sigusr1 = getattr(signal, "SIGUSR1", None)
     stderr = sys.__stderr__  # the process's own, whatever a caller has put in sys.stderr
     if sigusr1 is None or stderr is None:
         return
-    faulthandler.unregister(sigusr1)  # registered again below, over the Python-level handler
-    with contextlib.suppress(ValueError):  # signal.signal outside the main thread: the dump alone
-        signal.signal(sigusr1, signal.SIG_DFL if then is None else lambda signum, frame: then())
-    with contextlib.suppress(OSError, ValueError):  # a stderr without a file descriptor: no dump
-        faulthandler.register(sigusr1, file=stderr, all_threads=True, chain=then is not None)
+    faulthandler.unregister(sigusr1)  # a registration made before this one would run first
+
+    def dump_then_go_on(signum: int, frame: Any) -> None:
+        with contextlib.suppress(OSError, ValueError):  # a stderr without a file descriptor: no dump
+            faulthandler.dump_traceback(file=stderr, all_threads=True)
+        if then is not None:
+            then()
+
+    try:
+        signal.signal(sigusr1, dump_then_go_on)
+    except ValueError:
+        # Off the main thread no Python handler can be set. The C-level one is the only dump left,
+        # and better than SIGUSR1's default, which ends the process.
+        with contextlib.suppress(OSError, ValueError):
+            faulthandler.register(sigusr1, file=stderr, all_threads=True)
 
 
 def restore_handlers(previous: dict[int, Any]) -> None:
