@@ -20,7 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from chac.tools.results import Arm, Run, VerdictRow, at_budget, difference_cell, find_runs, verdict_table
+from chac.tools.results import (
+    Arm,
+    Run,
+    VerdictRow,
+    at_budget,
+    difference_cell,
+    find_runs,
+    power_cell,
+    verdict_table,
+)
 from chac.tools.stats import Interval, iqm, iqm_interval
 from chac.tools.sweep import load_sweep_file
 
@@ -257,8 +266,9 @@ def control() -> str:
 def headline() -> str:
     """One row per task (its first declared row): HAC, CHAC, their difference and the verdict."""
     lines = [
-        "| task | HAC: final test success (IQM) | CHAC: final test success (IQM) | CHAC − HAC | verdict |",
-        "|---|---|---|---|---|",
+        "| task | HAC: final test success (IQM) | CHAC: final test success (IQM) | CHAC − HAC "
+        "| seeds to decide (80% power) | verdict |",
+        "|---|---|---|---|---|---|",
     ]
     seen = set()
     for row, v in verdict_rows():
@@ -270,7 +280,7 @@ def headline() -> str:
         lines.append(
             f"| {v.task} | {iqm(b.finals):.2f} ({b.seeds_cell()} seeds) "
             f"| {t.label}: {iqm(t.finals):.2f} ({t.seeds_cell()} seeds) "
-            f"| {difference_cell(c.difference, c.interval)} | {c.verdict} |"
+            f"| {difference_cell(c.difference, c.interval)} | {power_cell(v)} | {c.verdict} |"
         )
     return "\n".join(lines)
 
@@ -479,7 +489,7 @@ def _control_verdicts() -> dict[str, str]:
 
 
 def values() -> dict[str, str]:
-    from chac.tools.stats import POWER_GRID, bootstrap_coverage
+    from chac.tools.stats import POWER_GRID, bootstrap_coverage, seed_pair_range_coverage
 
     rows = verdict_rows()
     hac_claims = [
@@ -513,6 +523,7 @@ def values() -> dict[str, str]:
         "test episodes per epoch",
         "coverage_3": f"{100 * bootstrap_coverage(3):.0f}%",
         "coverage_5": f"{100 * bootstrap_coverage(5):.0f}%",
+        "pair_coverage_3": f"{100 * seed_pair_range_coverage(3, 3):.0f}%",
         **_control_verdicts(),
     }
 

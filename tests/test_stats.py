@@ -23,6 +23,7 @@ from chac.tools.stats import (
     iqm,
     iqm_interval,
     probability_of_improvement,
+    seed_pair_range_coverage,
     seeds_for_power,
 )
 
@@ -88,6 +89,20 @@ def test_bootstrap_coverage_falls_short_of_95_percent_at_few_seeds():
     assert bootstrap_coverage(3) == pytest.approx(0.75, abs=0.03)
     assert 0.8 < bootstrap_coverage(5) < 0.94
     assert bootstrap_coverage(5) == bootstrap_coverage(5)
+
+
+@pytest.mark.parametrize("n, m", [(3, 3), (2, 4), (1, 5)])
+def test_the_seed_pair_range_covers_a_shift_as_often_as_its_formula_says(n, m):
+    # Simulated: normal runs, the treatment's shifted by 0.7; the interval is difference_interval's.
+    rng = np.random.default_rng(1)
+    trials = 4000
+    hits = 0
+    for _ in range(trials):
+        i = difference_interval(rng.standard_normal(n) + 0.7, rng.standard_normal(m))
+        assert i.kind == "pairs"
+        hits += i.low <= 0.7 <= i.high
+    assert hits / trials == pytest.approx(seed_pair_range_coverage(n, m), abs=0.015)
+    assert seed_pair_range_coverage(3, 3) == pytest.approx(0.9)
 
 
 def _run(success: list[float], early_stop: bool = False, seed: int = 0, tmp: Path | None = None) -> Run:

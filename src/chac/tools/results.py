@@ -417,6 +417,15 @@ def difference_cell(difference: float, interval: Interval) -> str:
     return f"{_signed(difference)}, {kind} {_bound(interval.low)} to {_bound(interval.high)}"
 
 
+def power_cell(row: VerdictRow) -> str:
+    """The seeds per configuration that would decide the sign of the row's final difference with
+    80% power: a number, ``>200`` past the grid, ``-`` where a side has one run."""
+    if min(len(row.baseline.finals), len(row.treatment.finals)) < 2:
+        return "-"  # one run resamples to itself: nothing to simulate from
+    seeds = row.final.seeds_needed
+    return str(seeds) if seeds is not None else f">{POWER_GRID[-1]}"
+
+
 def verdict_table(rows: list[VerdictRow], baseline: str = "HAC", treatment: str = "CHAC") -> str:
     """The one-glance comparison as a Markdown table, one row per treatment configuration."""
     b, t = baseline, treatment
@@ -432,10 +441,7 @@ def verdict_table(rows: list[VerdictRow], baseline: str = "HAC", treatment: str 
             finals = f"{sum(arm.finals) / len(arm.finals):.2f}, {iqm(arm.finals):.2f}"
             arms.append((finals, f"{iqm(arm.aucs):.2f}"))
         c = row.final
-        if min(len(row.baseline.finals), len(row.treatment.finals)) < 2:
-            power = "-"  # one run resamples to itself: nothing to simulate from
-        else:
-            power = str(c.seeds_needed) if c.seeds_needed is not None else f">{POWER_GRID[-1]}"
+        power = power_cell(row)
         verdict = c.verdict + (f"; {row.note}" if row.note else "")
         lines.append(
             f"| {row.task} | {row.treatment.label} "

@@ -10,6 +10,7 @@ always give the same numbers.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -281,3 +282,15 @@ def bootstrap_coverage(n: int, trials: int = 2000, resamples: int = 1000, seed: 
         low, high = np.quantile(_iqm_last_axis(r), [0.025, 0.975], axis=1)
         hits += int(np.sum((low <= 0.0) & (high >= 0.0)))
     return hits / trials
+
+
+def seed_pair_range_coverage(n: int, m: int) -> float:
+    """How often the range of the differences between any of ``n`` treatment runs and any of
+    ``m`` baseline runs (what a table shows under :data:`MIN_SEEDS_FOR_CI`) holds the true
+    difference, for continuous runs whose distributions differ by a shift. It misses only when
+    every shifted treatment run lies above every baseline run or below them all, two of the
+    C(n + m, n) equally likely orders: 0.90 at 3 against 3 runs. Ties (runs at exactly 0 or 1)
+    only raise it."""
+    if n < 1 or m < 1:
+        raise ValueError("coverage of no runs")
+    return 1.0 - 2.0 / math.comb(n + m, n)
