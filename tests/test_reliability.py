@@ -157,6 +157,7 @@ def test_sigusr1_prints_the_stacks_and_the_run_goes_on(tmp_path):
     assert "most recent call first" in err and "chac/training/trainer.py" in err, err[-2000:]
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="POSIX")
 def test_the_sigusr1_dump_runs_in_the_main_thread_then_calls_on(capfd):
     """The dump is a Python-level handler, not faulthandler's C-level one: that one reads the other
     threads' frames inside the signal, without the GIL, and can crash (python/cpython#116008)."""
@@ -172,6 +173,18 @@ def test_the_sigusr1_dump_runs_in_the_main_thread_then_calls_on(capfd):
     err = capfd.readouterr().err
     assert "most recent call first" in err and "test_the_sigusr1_dump_runs_in_the_main_thread" in err, err
     assert asked == [threading.main_thread()]
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="POSIX")
+def test_off_the_main_thread_the_sigusr1_dump_falls_back_to_faulthandler():
+    """The Python API called from a thread cannot set a Python-level handler: faulthandler's own
+    dump is kept there, since SIGUSR1's default would end the process."""
+    previous = signal.getsignal(signal.SIGUSR1)
+    worker = threading.Thread(target=dump_stacks_on_sigusr1)
+    worker.start()
+    worker.join()
+    assert faulthandler.unregister(signal.SIGUSR1) is True  # it was registered
+    assert signal.getsignal(signal.SIGUSR1) == previous  # and no Python-level handler was set
 
 
 @pytest.mark.slow
