@@ -485,6 +485,35 @@ def _control_verdicts() -> dict[str, str]:
     return {
         "control_vs_hac": ", ".join(against_hac) or "not run",
         "chac_vs_control": ", ".join(against_control) or "not run",
+        **_control_lead(),
+    }
+
+
+def _control_lead() -> dict[str, str]:
+    """How the control's lead over HAC compares with CHAC's on the same task, point estimates:
+    equal when they differ by less than half the last digit shown."""
+    rows = verdict_rows()
+    leads = {}
+    for control_row, control in rows:
+        if control_row.folder != "curiosity_control":
+            continue
+        for row, chac in rows:
+            if row.folder == "reproduction" and row.task == control_row.task:
+                leads[row.task] = (chac.final.difference, control.final.difference)
+                break
+    if len(leads) != 1:
+        return {"control_lead": "not run", "control_matches": "not compared with"}
+    ((chac_lead, control_lead),) = leads.values()
+    if abs(control_lead - chac_lead) < 0.005:
+        return {"control_lead": f"as large ({chac_lead:+.2f} each)", "control_matches": "matched by"}
+    if control_lead > chac_lead:
+        return {
+            "control_lead": f"larger ({control_lead:+.2f} against {chac_lead:+.2f})",
+            "control_matches": "exceeded by",
+        }
+    return {
+        "control_lead": f"smaller ({control_lead:+.2f} against {chac_lead:+.2f})",
+        "control_matches": "larger than that of",
     }
 
 
