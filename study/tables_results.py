@@ -489,32 +489,47 @@ def _control_verdicts() -> dict[str, str]:
     }
 
 
-def _control_lead() -> dict[str, str]:
-    """How the control's lead over HAC compares with CHAC's on the same task, point estimates:
-    equal when they differ by less than half the last digit shown."""
+def _control_task_rows() -> tuple[VerdictRow, VerdictRow] | None:
+    """CHAC against HAC and the control against HAC on the one task that has a control."""
     rows = verdict_rows()
-    leads = {}
-    for control_row, control in rows:
-        if control_row.folder != "curiosity_control":
-            continue
-        for row, chac in rows:
-            if row.folder == "reproduction" and row.task == control_row.task:
-                leads[row.task] = (chac.final.difference, control.final.difference)
-                break
-    if len(leads) != 1:
-        return {"control_lead": "not run", "control_matches": "not compared with"}
-    ((chac_lead, control_lead),) = leads.values()
-    if abs(control_lead - chac_lead) < 0.005:
-        return {"control_lead": f"as large ({chac_lead:+.2f} each)", "control_matches": "matched by"}
-    if control_lead > chac_lead:
+    pairs = [
+        (chac, control)
+        for control_row, control in rows
+        if control_row.folder == "curiosity_control"
+        for row, chac in rows
+        if row.folder == "reproduction" and row.task == control_row.task
+    ]
+    return pairs[0] if len(pairs) == 1 else None
+
+
+AUC_VERDICT = {1: "better", -1: "worse", 0: "not decided"}
+"""The sign of an AUC difference's interval in the verdict table's words."""
+
+
+def _control_lead() -> dict[str, str]:
+    """How the control's lead over HAC compares with CHAC's, point estimates (equal when they differ
+    by less than half the last digit shown), and both over the whole run (the AUC)."""
+    pair = _control_task_rows()
+    if pair is None:
         return {
-            "control_lead": f"larger ({control_lead:+.2f} against {chac_lead:+.2f})",
-            "control_matches": "exceeded by",
+            "control_lead": "not run",
+            "control_matches": "not compared with",
+            "control_vs_hac_auc": "not run",
+            "chac_vs_hac_auc": "not run",
         }
-    return {
-        "control_lead": f"smaller ({control_lead:+.2f} against {chac_lead:+.2f})",
-        "control_matches": "larger than that of",
+    chac, control = pair
+    auc = {
+        "control_vs_hac_auc": AUC_VERDICT[control.auc_interval.sign],
+        "chac_vs_hac_auc": AUC_VERDICT[chac.auc_interval.sign],
     }
+    chac_lead, control_lead = chac.final.difference, control.final.difference
+    if abs(control_lead - chac_lead) < 0.005:
+        return {"control_lead": f"as large ({chac_lead:+.2f} each)", "control_matches": "matched by", **auc}
+    if control_lead > chac_lead:
+        lead = f"larger ({control_lead:+.2f} against {chac_lead:+.2f})"
+        return {"control_lead": lead, "control_matches": "exceeded by", **auc}
+    lead = f"smaller ({control_lead:+.2f} against {chac_lead:+.2f})"
+    return {"control_lead": lead, "control_matches": "larger than that of", **auc}
 
 
 def values() -> dict[str, str]:
