@@ -569,6 +569,22 @@ def values() -> dict[str, str]:
         "coverage_5": f"{100 * bootstrap_coverage(5):.0f}%",
         "pair_coverage_3": f"{100 * seed_pair_range_coverage(3, 3):.0f}%",
         **_control_verdicts(),
+        **_original_curiosity(),
+    }
+
+
+def _original_curiosity() -> dict[str, str]:
+    """The verdict of the original code's normaliser on Ant four rooms and the seeds it would need."""
+    found = [v for row, v in verdict_rows() if row.folder == "original_curiosity"]
+    if len(found) != 1:
+        return {"frozen_verdict": "not run", "frozen_power": "not run"}
+    from chac.tools.stats import POWER_GRID
+
+    (v,) = found
+    needed = v.final.seeds_needed
+    return {
+        "frozen_verdict": v.final.verdict,
+        "frozen_power": f"about {needed}" if needed is not None else f"over {POWER_GRID[-1]}",
     }
 
 
