@@ -30,7 +30,15 @@ from chac.tools.results import (
     power_cell,
     verdict_table,
 )
-from chac.tools.stats import Interval, iqm, iqm_interval
+from chac.tools.stats import (
+    POWER_GRID,
+    Interval,
+    bootstrap_coverage,
+    iqm,
+    iqm_interval,
+    seed_pair_range_coverage,
+    verdict_words,
+)
 from chac.tools.sweep import load_sweep_file
 
 STUDY = Path(__file__).resolve().parent
@@ -502,10 +510,6 @@ def _control_task_rows() -> tuple[VerdictRow, VerdictRow] | None:
     return pairs[0] if len(pairs) == 1 else None
 
 
-AUC_VERDICT = {1: "better", -1: "worse", 0: "not decided"}
-"""The sign of an AUC difference's interval in the verdict table's words."""
-
-
 def _control_lead() -> dict[str, str]:
     """How the control's lead over HAC compares with CHAC's, point estimates (equal when they differ
     by less than half the last digit shown), and both over the whole run (the AUC)."""
@@ -519,8 +523,8 @@ def _control_lead() -> dict[str, str]:
         }
     chac, control = pair
     auc = {
-        "control_vs_hac_auc": AUC_VERDICT[control.auc_interval.sign],
-        "chac_vs_hac_auc": AUC_VERDICT[chac.auc_interval.sign],
+        "control_vs_hac_auc": verdict_words(control.auc_interval, control.final.fewest_seeds),
+        "chac_vs_hac_auc": verdict_words(chac.auc_interval, chac.final.fewest_seeds),
     }
     chac_lead, control_lead = chac.final.difference, control.final.difference
     if abs(control_lead - chac_lead) < 0.005:
@@ -533,8 +537,6 @@ def _control_lead() -> dict[str, str]:
 
 
 def values() -> dict[str, str]:
-    from chac.tools.stats import POWER_GRID, bootstrap_coverage, seed_pair_range_coverage
-
     rows = verdict_rows()
     hac_claims = [
         (TASK[row.task], v)
@@ -578,8 +580,6 @@ def _original_curiosity() -> dict[str, str]:
     found = [v for row, v in verdict_rows() if row.folder == "original_curiosity"]
     if len(found) != 1:
         return {"frozen_verdict": "not run", "frozen_power": "not run"}
-    from chac.tools.stats import POWER_GRID
-
     (v,) = found
     needed = v.final.seeds_needed
     return {

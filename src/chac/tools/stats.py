@@ -248,9 +248,15 @@ class Comparison:
 
     @property
     def verdict(self) -> str:
-        if self.fewest_seeds < MIN_SEEDS_FOR_VERDICT:
-            return f"not decided (under {MIN_SEEDS_FOR_VERDICT} seeds)"
-        return {1: "better", -1: "worse", 0: "not decided"}[self.interval.sign]
+        return verdict_words(self.interval, self.fewest_seeds)
+
+
+def verdict_words(interval: Interval, fewest_seeds: int) -> str:
+    """A difference's interval in a verdict's words: better, worse or not decided (its sign), and
+    not decided under :data:`MIN_SEEDS_FOR_VERDICT` seeds on either side."""
+    if fewest_seeds < MIN_SEEDS_FOR_VERDICT:
+        return f"not decided (under {MIN_SEEDS_FOR_VERDICT} seeds)"
+    return {1: "better", -1: "worse", 0: "not decided"}[interval.sign]
 
 
 def compare(
