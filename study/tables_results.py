@@ -28,6 +28,7 @@ from chac.tools.results import (
     difference_cell,
     find_runs,
     power_cell,
+    signed,
     verdict_table,
 )
 from chac.tools.stats import (
@@ -483,7 +484,7 @@ def _undecided() -> str:
     for row, v in verdict_rows():
         if row.folder == "reproduction":
             first.setdefault(row.task, v.final.verdict)
-    return f"{sum(v == 'not decided' for v in first.values())} of the {len(first)}"
+    return f"{sum(v.startswith('not decided') for v in first.values())} of the {len(first)}"
 
 
 def _control_verdicts() -> dict[str, str]:
@@ -528,12 +529,18 @@ def _control_lead() -> dict[str, str]:
     }
     chac_lead, control_lead = chac.final.difference, control.final.difference
     if abs(control_lead - chac_lead) < 0.005:
-        return {"control_lead": f"as large ({chac_lead:+.2f} each)", "control_matches": "matched by", **auc}
-    if control_lead > chac_lead:
-        lead = f"larger ({control_lead:+.2f} against {chac_lead:+.2f})"
-        return {"control_lead": lead, "control_matches": "exceeded by", **auc}
-    lead = f"smaller ({control_lead:+.2f} against {chac_lead:+.2f})"
-    return {"control_lead": lead, "control_matches": "larger than that of", **auc}
+        return {
+            "control_lead": f"as large ({signed(chac_lead)} each)",
+            "control_matches": "matched by",
+            **auc,
+        }
+    larger = control_lead > chac_lead
+    both = f"({signed(control_lead)} against {signed(chac_lead)})"
+    return {
+        "control_lead": f"{'larger' if larger else 'smaller'} {both}",
+        "control_matches": "exceeded by" if larger else "larger than that of",
+        **auc,
+    }
 
 
 def values() -> dict[str, str]:

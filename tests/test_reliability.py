@@ -191,7 +191,8 @@ def test_off_the_main_thread_the_sigusr1_dump_falls_back_to_faulthandler():
 @pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="POSIX")
 def test_a_storm_of_sigusr1_does_not_crash_a_run_with_update_threads(tmp_path):
     """With faulthandler's C-level dump, 300 to 500 signals a few ms apart crashed such a run
-    (SIGSEGV) in about one try of three. This test fails only some of the time on that fault."""
+    (SIGSEGV) in 3 of 8 tries on a 2-core machine, and this test failed in 2 of 3: it catches that
+    fault only some of the time."""
     args = ("--epochs", "500", "--update-threads", "2", *ONE)
     with open(tmp_path / "stderr", "w") as stderr:  # a pipe nobody reads would fill and block the run
         proc = _training_past_its_first_checkpoint(tmp_path / "run", *args, stderr=stderr)

@@ -399,7 +399,8 @@ class VerdictRow:
         self.auc_interval = difference_interval(self.treatment.aucs, self.baseline.aucs)
 
 
-def _signed(value: float) -> str:
+def signed(value: float) -> str:
+    """``+0.30``, ``-0.05``, and ``0.00`` for a difference that rounds to zero."""
     return f"{value:+.2f}".replace("+0.00", "0.00").replace("-0.00", "0.00")
 
 
@@ -408,13 +409,13 @@ def _bound(value: float) -> str:
     so that an interval that excludes 0 (a decided verdict) never reads as one that touches it."""
     if value != 0 and round(value, 2) == 0:
         return f"{value:+.3f}"
-    return _signed(value)
+    return signed(value)
 
 
 def difference_cell(difference: float, interval: Interval) -> str:
     """``+0.27, 95% CI -0.23 to +0.57``, or the range over pairs of seeds under 5 seeds."""
     kind = "95% CI" if interval.kind == "ci" else "seed pairs"
-    return f"{_signed(difference)}, {kind} {_bound(interval.low)} to {_bound(interval.high)}"
+    return f"{signed(difference)}, {kind} {_bound(interval.low)} to {_bound(interval.high)}"
 
 
 def power_cell(row: VerdictRow) -> str:
